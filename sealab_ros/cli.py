@@ -20,6 +20,7 @@ import numpy as np
 
 from sealab_ros.core.errors import InputError
 from sealab_ros.sweep_cli import add_sweep_parser
+from sealab_ros.fidelity.runner import add_parser as add_fidelity_parser
 
 
 def _simulate(args):
@@ -202,6 +203,7 @@ def main(argv=None):
     p.add_argument('--json', help='also write the figures to this JSON file')
     p.set_defaults(func=_measured_in)
     add_sweep_parser(sub)
+    add_fidelity_parser(sub)
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ['report']:
         from sealab_ros import report
