@@ -30,7 +30,8 @@ def run_papers(papers, out_dir, quick=False, stream=sys.stdout):
 
 def add_parser(sub):
     p = sub.add_parser('fidelity', help="the papers' tables reproduced beside ours (issue 7)")
-    p.add_argument('papers', nargs='*', default=[], metavar='PAPER', help=f'paper prefixes {", ".join(PAPERS)} (default: all)')
+    p.add_argument('papers', nargs='*', default=[], metavar='PAPER',
+                   help=f'paper prefixes {", ".join(PAPERS)} (default: all)')
     p.add_argument('--out', default='runs/fidelity', help='output folder (default %(default)s)')
     p.add_argument('--quick', action='store_true',
                    help='coarser grids and shorter runs (what the tests use)')
@@ -41,8 +42,8 @@ def _main(args):
     papers = args.papers or sorted(PAPERS)
     unknown = [p for p in papers if p not in PAPERS]
     if unknown:
-        raise InputError(f'sealab fidelity: unknown paper {", ".join(unknown)}; '
-                         f'allowed: {", ".join(PAPERS)}')
+        raise InputError('sealab fidelity', 'paper', unknown[0],
+                         f'allowed: {", ".join(PAPERS)} (seed file prefixes)')
     results = run_papers(papers, args.out, quick=args.quick)
     for prefix, result in results.items():
         print(f'\n## {result.title}\n')
