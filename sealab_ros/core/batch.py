@@ -546,11 +546,6 @@ def _exact_phase(j, k, n):
     return np.exp(2j * math.pi * (np.multiply.outer(k, j) % n) / n)
 
 
-def _direct_sum(coefficients, j, n, k):
-    """Re(sum_c C_c e^{2 pi i j_c k / n}) at the integer samples k: (..., len(k))."""
-    return (coefficients @ _exact_phase(j, np.atleast_1d(k), n).T).real
-
-
 def _chirp(m, n):
     """e^{i pi m^2 / n} with m^2 reduced mod 2n in integers (no phase loss for large m)."""
     m = np.asarray(m, np.int64)
@@ -639,24 +634,29 @@ def _simulate_spectral_batch(scenario, model, integrator, pairs, seeds):
         source, ensemble, px, py, n_out, every * dt, model.reference_speed)
     bins = np.rint(omega_e * (n_t * dt) / (2.0 * math.pi)).astype(np.int64)
     theta = 2.0 * math.pi * bins / n_t                       # phase per internal step
-    # Probe elevation and rate per component, as synthesize_ensemble forms them.
-    z_el = ensemble.amplitude * np.exp(1j * (ensemble.phases[:, None, :] + delta))
-    U = np.zeros((n_r, n_in, omega_e.size), complex)
-    Ud = np.zeros_like(U)
-    U[:, :n_p] = z_el
-    Ud[:, :n_p] = z_el * (1j * omega_e)
+    # The realisations share the sea's amplitudes and differ only in phase, so each
+    # component's coefficient in any response is one transfer (shared) times the realisation's
+    # w = a e^{i phi}: transfers are formed once per task, not once per realisation.
+    w = ensemble.amplitude * np.exp(1j * ensemble.phases)                    # (R, M)
+    U_unit = np.zeros((n_in, omega_e.size), complex)
+    U_unit[:n_p] = np.exp(1j * delta)                       # probe elevation per unit w
+    Ud_unit = U_unit * (1j * omega_e)
     # Complex operands on both sides: numpy's real-by-complex matmul skips BLAS.
-    Qh = model.E_u.astype(complex) @ U + model.E_v.astype(complex) @ Ud     # (R, n, M)
+    Q_unit = model.E_u.astype(complex) @ U_unit + model.E_v.astype(complex) @ Ud_unit
     lam, V, V_inv = integrator._modal_form()[:3]
     ez = np.exp(1j * theta)
     # FOH transfer of the recursion at each component, modally: (e^{i th} - lam)^-1 V^-1 B(th).
     modal_b = ((V_inv @ integrator.Bd0)[None] + (V_inv @ integrator.Bd1)[None]
                * ez[:, None, None]) / (ez[:, None] - lam[None])[:, :, None]   # (M, 2n, n)
-    Xh = V @ np.einsum('jmd,rdj->rmj', modal_b, Qh)         # (R, 2n, M)
+    X_unit = V @ np.einsum('jmd,dj->mj', modal_b, Q_unit)                     # (2n, M)
+    Xh = X_unit[None] * w[:, None]                                            # (R, 2n, M)
+    z_el = U_unit[None, :n_p] * w[:, None]                  # probe elevations (R, P, M)
+    zd_el = Ud_unit[None, :n_p] * w[:, None]                # and their rates
     nl = integrator.nonlinear
     valid = np.ones(n_r, bool)
     out_index = np.arange(0, n_t, every)
-    pre = out_index < ramp_end
+    n_pre = int(np.count_nonzero(out_index < ramp_end))
+    pre, post = slice(0, n_pre), slice(n_pre, None)     # slices: views, not copies
     x_out = np.zeros((n_r, out_index.size, 2 * n))
     u_out = np.zeros((n_r, out_index.size, n_in))
     ud_out = np.zeros_like(u_out)
@@ -666,7 +666,7 @@ def _simulate_spectral_batch(scenario, model, integrator, pairs, seeds):
         count = ramp_end + 1
         ramp, ramp_rate = scenario_mod.startup_ramp(t[:count], scenario.ramp_time)
         u, ud = _ramped(_chirp_sum(z_el, bins, n_t, count),
-                        _chirp_sum(Ud[:, :n_p], bins, n_t, count), ramp, ramp_rate, n_in)
+                        _chirp_sum(zd_el, bins, n_t, count), ramp, ramp_rate, n_in)
         x = np.zeros((n_r, count, 2 * n))
         z = np.zeros((n_r, pairs[0].size), complex)
         for k0 in range(0, count - 1, MODAL_BLOCK):
@@ -679,34 +679,34 @@ def _simulate_spectral_batch(scenario, model, integrator, pairs, seeds):
         x_out[:, pre] = x[:, out_index[pre]]
         u_out[:, pre], ud_out[:, pre] = u[:, out_index[pre]], ud[:, out_index[pre]]
     # After it: steady state on the output grid plus the modal transient from x_end.
-    post_index = out_index[~pre]
-    c = (x_end - _direct_sum(Xh, bins, n_t, ramp_end)[..., 0]) @ V_inv.T      # (R, 2n)
+    post_index = out_index[post]
+    c = (x_end - _unit_sum(X_unit, w, bins, n_t, ramp_end)) @ V_inv.T          # (R, 2n)
     log_lam = np.log(lam)
-    steady = waves.grid_sum(Xh, index, flip, n_out)[:, :, ~pre]                # (R, 2n, N)
-    x_out[:, ~pre] = steady.transpose(0, 2, 1)
+    steady = waves.grid_sum(Xh, index, flip, n_out)[:, :, post]                # (R, 2n, N)
+    x_out[:, post] = steady.transpose(0, 2, 1)
     # The transient only while it is above 1e-30 of its start: below rounding, no denormals.
     decayed = math.log(TRANSIENT_FLOOR) / float(np.max(log_lam.real))
     live = (post_index - ramp_end) <= decayed
     powers = np.exp(np.multiply.outer(post_index[live] - ramp_end, log_lam))   # (N', 2n)
-    rows_live = np.flatnonzero(~pre)[live]
+    rows_live = n_pre + np.flatnonzero(live)
     x_out[:, rows_live] += ((powers[None] * c[:, None, :]) @ V.T).real
-    u_out[:, ~pre, :n_p] = waves.grid_sum(z_el, index, flip, n_out)[:, :, ~pre] \
+    u_out[:, post, :n_p] = waves.grid_sum(z_el, index, flip, n_out)[:, :, post] \
         .transpose(0, 2, 1)
-    ud_out[:, ~pre, :n_p] = waves.grid_sum(Ud[:, :n_p], index, flip, n_out)[:, :, ~pre] \
+    ud_out[:, post, :n_p] = waves.grid_sum(zd_el, index, flip, n_out)[:, :, post] \
         .transpose(0, 2, 1)
     checks = _check_rows(model, nl)
     if checks is not None:
-        certain, gh = _certified(checks, Xh, U, Ud, c, V, log_lam, bins, theta, dt, n_t, every,
-                                 ramp_end, x_end, x_out[:, ~pre], u_out[:, ~pre],
-                                 ud_out[:, ~pre])
+        certain, g_unit = _certified(checks, X_unit, U_unit, Ud_unit, w, ensemble.amplitude,
+                                     c, V, log_lam, bins, theta, dt, n_t, every, ramp_end,
+                                     x_end, x_out[:, post], u_out[:, post], ud_out[:, post])
         full_grid = None
         for r in np.flatnonzero(valid & ~certain):
             # Not certified by the bound: evaluate the check rows at every internal step.
             if full_grid is None:
                 full_grid = waves._fft_grid(source, ensemble, px, py, n_t, dt,
                                             model.reference_speed)[4:]
-            valid[r] = _checked_every_step(checks, gh[r], c[r], V, log_lam, ramp_end, n_t,
-                                           *full_grid)
+            valid[r] = _checked_every_step(checks, g_unit * w[r], c[r], V, log_lam, ramp_end,
+                                           n_t, *full_grid)
     wall = (time.perf_counter() - start_wall) / n_r
     t_out = t[out_index]
     results = []
@@ -719,36 +719,42 @@ def _simulate_spectral_batch(scenario, model, integrator, pairs, seeds):
     return results
 
 
-def _certified(checks, Xh, U, Ud, c, V, log_lam, bins, theta, dt, n_t, every, ramp_end,
-               x_end, x_post, u_post, ud_post):
+def _unit_sum(unit, w, j, n, k):
+    """Re(sum_c unit_c w_rc e^{2 pi i j_c k / n}) at one internal step k: (R, rows of unit)."""
+    return ((w * _exact_phase(j, np.atleast_1d(k), n)[0]) @ unit.T).real
+
+
+def _certified(checks, X_unit, U_unit, Ud_unit, w, amplitude, c, V, log_lam, bins, theta, dt,
+               n_t, every, ramp_end, x_end, x_post, u_post, ud_post):
     """Per realisation: every check row stays > 0 at every internal step after the ramp.
 
     Nodes: the output samples after the ramp, the ramp's end and the last sample (all are
     internal steps), at most ``every`` steps apart. Between two nodes a row deviates from the
     chord by at most h^2 / 8 max|g''|, and |g''| <= sum_c |G_c| w_c^2 + sum_m |T_m| |mu_m|^2
-    (steady components, decaying modal transient with e^{mu dt} = lambda)."""
+    (steady components, decaying modal transient with e^{mu dt} = lambda). With G_c =
+    g_unit_c w_rc and |w_rc| = a_c the steady part is the same for every realisation.
+    Returns the certificates (R,) and the check rows' transfers g_unit (G, M)."""
     g0, ax, au, aud, _ = checks
-    gh = (ax.astype(complex) @ Xh + au.astype(complex) @ U
-          + aud.astype(complex) @ Ud)                                    # (R, G, M)
+    g_unit = (ax.astype(complex) @ X_unit + au.astype(complex) @ U_unit
+              + aud.astype(complex) @ Ud_unit)                                 # (G, M)
     omega = theta / dt
     mu = log_lam / dt
-    bound = (np.abs(gh) * omega ** 2).sum(-1) + (
+    bound = (np.abs(g_unit) * omega ** 2) @ amplitude + (
         np.abs((ax @ V)[None] * c[:, None, :]) * np.abs(mu) ** 2).sum(-1)   # (R, G)
     last = n_t - 1
-    x_last = _direct_sum(Xh, bins, n_t, last)[..., 0] + (
+    x_last = _unit_sum(X_unit, w, bins, n_t, last) + (
         np.exp((last - ramp_end) * log_lam) * c @ V.T).real
-    u_last = _direct_sum(U, bins, n_t, last)[..., 0]
-    ud_last = _direct_sum(Ud, bins, n_t, last)[..., 0]
-    u_end = _direct_sum(U, bins, n_t, ramp_end)[..., 0]
-    ud_end = _direct_sum(Ud, bins, n_t, ramp_end)[..., 0]
-    rows = np.hstack([ax, au, aud])
-    post = np.concatenate([x_post, u_post, ud_post], axis=-1)
-    nodes = [g0 + (post.reshape(-1, rows.shape[1]) @ rows.T).reshape(post.shape[:2] + (-1,)),
-             (g0 + x_end @ ax.T + u_end @ au.T + ud_end @ aud.T)[:, None],
-             (g0 + x_last @ ax.T + u_last @ au.T + ud_last @ aud.T)[:, None]]
-    lowest = np.concatenate(nodes, axis=1).min(axis=1)                   # (R, G)
+    u_last, ud_last = (_unit_sum(x, w, bins, n_t, last) for x in (U_unit, Ud_unit))
+    u_end, ud_end = (_unit_sum(x, w, bins, n_t, ramp_end) for x in (U_unit, Ud_unit))
+    # Contiguous right operands: numpy's matmul by a transposed (F-order) matrix is ~5x slower.
+    g_post = x_post @ np.ascontiguousarray(ax.T)
+    g_post += u_post @ np.ascontiguousarray(au.T)
+    g_post += ud_post @ np.ascontiguousarray(aud.T)
+    lowest = np.minimum.reduce([g0 + g_post.min(axis=1),
+                                g0 + x_end @ ax.T + u_end @ au.T + ud_end @ aud.T,
+                                g0 + x_last @ ax.T + u_last @ au.T + ud_last @ aud.T])   # (R, G)
     h = every * dt
-    return np.all(lowest - h * h / 8.0 * bound > 0.0, axis=1), gh
+    return np.all(lowest - h * h / 8.0 * bound > 0.0, axis=1), g_unit
 
 
 def _checked_every_step(checks, gh, c, V, log_lam, ramp_end, n_t, flip, index):
