@@ -56,6 +56,10 @@ class NonlinearForces:
         C_ref, K_ref = m.speed_matrices(m.reference_speed, include_contacts=False)
         self._C_speed_ref = C_ref
         self._K_speed_ref = K_ref
+        # Contiguous transposes: numpy's matmul by an F-order (transposed) matrix is several
+        # times slower on the long sample axes of _collect and the batch engine.
+        self._sus_GT, self._sus_HT, self._con_GT, self._con_HT = (
+            np.ascontiguousarray(x.T) for x in (m.sus_G, m.sus_H, m.con_G, m.con_H))
         self._speed_dependent = bool(np.any(m.con_k_u2) or np.any(m.con_c_u)
                                      or len(m.foil_names) or any(
                                          np.any(p['damping_per_speed'])
@@ -75,8 +79,8 @@ class NonlinearForces:
     def __call__(self, q, v, u, ud, damping=None, speed=None, want_state=False):
         """Generalised force Q_nl; q, v, u, ud may carry a leading sample axis."""
         m = self.model
-        s = q @ m.sus_G.T + u @ m.sus_H.T
-        sd = v @ m.sus_G.T + ud @ m.sus_H.T
+        s = q @ self._sus_GT + u @ self._sus_HT
+        sd = v @ self._sus_GT + ud @ self._sus_HT
         c = self.c_nominal if damping is None else damping
         f_sus = -(c - self.c_nominal) * sd
         stop_active = np.zeros(s.shape, bool)
@@ -98,8 +102,8 @@ class NonlinearForces:
         contact_total = np.zeros(np.shape(q)[:-1] + (0,))
         wet = np.zeros(np.shape(q)[:-1] + (0,), bool)
         if len(m.contact_names):
-            sc = q @ m.con_G.T + u @ m.con_H.T
-            scd = v @ m.con_G.T + ud @ m.con_H.T
+            sc = q @ self._con_GT + u @ self._con_HT
+            scd = v @ self._con_GT + ud @ self._con_HT
             k = m.con_k0 + m.con_k_u2 * speed_now ** 2
             cc = m.con_c0 + m.con_c_u * speed_now
             immersion = m.con_immersion - sc
@@ -168,7 +172,7 @@ class Integrator:
     def linear_forces(self, u, ud):
         """E_u u + E_v u' for records of shape (N, n_inputs) -> (N, n)."""
         m = self.model
-        return u @ m.E_u.T + ud @ m.E_v.T
+        return u @ np.ascontiguousarray(m.E_u.T) + ud @ np.ascontiguousarray(m.E_v.T)
 
     # --------------------------------------------------------------- modal fast path
     def _modal_form(self):

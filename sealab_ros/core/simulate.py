@@ -190,7 +190,7 @@ def _collect(model, integrator, t, x, u, ud, damping, c_hist, speed, solver, wal
     q, v = x[:, :n], x[:, n:]
     # End-stop hits are counted at the internal rate so short contacts are not missed.
     if nl.has_stops and model.n_suspensions:
-        s_all = q @ model.sus_G.T + u @ model.sus_H.T
+        s_all = q @ nl._sus_GT + u @ nl._sus_HT
         active_all = (s_all > model.sus_upper_limit) | (s_all < model.sus_lower_limit)
         hits = np.sum(active_all[1:] & ~active_all[:-1], axis=0) + active_all[0]
     else:
@@ -201,7 +201,8 @@ def _collect(model, integrator, t, x, u, ud, damping, c_hist, speed, solver, wal
     c_used = damping if cs is None else cs
     Q_nl, state = nl(qs, vs, us, uds, c_used, sp, want_state=True)
     Q = integrator.linear_forces(us, uds) + Q_nl
-    a = (Q - qs @ model.K.T - vs @ model.C.T) @ model.M_inv.T
+    a = (Q - qs @ np.ascontiguousarray(model.K.T) - vs @ np.ascontiguousarray(model.C.T)) \
+        @ np.ascontiguousarray(model.M_inv.T)
     if cs is None:
         c_out = np.broadcast_to(nl.c_nominal if damping is None else damping,
                                 (len(qs), model.n_suspensions)).copy()
