@@ -31,9 +31,9 @@ def summarise(result, scenario=None, skip_s=None):
     """Dict of headline figures; the first ``skip_s`` seconds (default: the ramp) are left out."""
     if skip_s is None:
         skip_s = scenario.ramp_time if scenario is not None else 0.0
-    keep = result.t >= result.t[0] + skip_s
-    if keep.sum() < 16:
-        keep = np.ones_like(result.t, bool)
+    # t is increasing, so what is kept is a tail: a slice (views), not a mask (copies).
+    start = int(np.searchsorted(result.t, result.t[0] + skip_s, side='left'))
+    keep = slice(start if result.t.size - start >= 16 else 0, None)
     t = result.t[keep]
     a_z, a_y, roll, pitch = (x[keep] for x in cabin_motion(result))
     model = result.model
@@ -52,7 +52,9 @@ def summarise(result, scenario=None, skip_s=None):
         'end_stop_hits': {name: int(h) for name, h in
                           zip(model.suspension_names, result.end_stop_hits)},
         'contact_dry_fraction': {name: float(1.0 - w) for name, w in
-                                 zip(model.contact_names, result.contact_wet[keep].mean(0))}
+                                 zip(model.contact_names,
+                                     np.count_nonzero(result.contact_wet[keep], axis=0)
+                                     / len(t))}
         if len(model.contact_names) else {},
     }
     for i, name in enumerate(model.suspension_names):
