@@ -54,8 +54,9 @@ def main():
     parser.add_argument('--realisations', type=int, default=1000)
     parser.add_argument('--duration', type=float, default=600.0,
                         help='record length (s); the record holds duration / 1 ms steps')
-    parser.add_argument('--per-task', type=int, default=4,
-                        help='realisations per task (small: temporaries stay in the heap)')
+    parser.add_argument('--per-task', type=int, default=16,
+                        help='realisations per task: the shared transfers are formed once per '
+                        'task (about 0.4 GB of temporaries per worker at 16)')
     parser.add_argument('--workers', type=int, default=None)
     parser.add_argument('--engine', choices=batch.ENGINES, default='auto')
     parser.add_argument('--ivp-sample', type=int, default=2)
