@@ -201,3 +201,18 @@ def test_mutated_bags_are_read_or_refused_clearly(small_bag, tmp_path, capsys):
     assert case >= 20
     refused = sum(n for (kind, outcome), n in tally.items() if 'refused' in outcome)
     assert refused > 0    # the mutations do reach the checks
+
+
+def test_chunk_with_a_wrong_crc_is_refused(small_bag, tmp_path):
+    # Chunk record: opcode (1), length (8), start and end time (8 + 8), uncompressed size (8),
+    # then the CRC-32 of the uncompressed records (4). A wrong CRC is damage, even where the
+    # records still decompress and parse.
+    start, _ = chunk_ranges(small_bag)[2]
+    data = bytearray(open(small_bag, 'rb').read())
+    data[start + 33] ^= 0x01
+    damaged = tmp_path / 'crc.mcap'
+    damaged.write_bytes(bytes(data))
+    bag = open_bag(str(damaged))
+    with pytest.raises(InputError, match='crc|CRC'):
+        for _ in bag.raw_messages():
+            pass

@@ -335,7 +335,8 @@ class Bag:
         wanted = None if topics is None else set(self.require_topics(topics))
         if self._limit is None:
             with open(self.path, 'rb') as f:
-                reader = make_reader(f)
+                # Chunk CRCs checked: a flipped bit in compressed data can still decompress.
+                reader = make_reader(f, validate_crcs=True)
                 messages = reader.iter_messages(
                     topics=None if wanted is None else sorted(wanted))
                 while True:
