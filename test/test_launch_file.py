@@ -53,3 +53,28 @@ def test_launch_file_turns_the_graph_into_nodes(monkeypatch):
             assert params['scenario'].endswith('default.yaml')
     description = module.generate_launch_description()
     assert description is not None
+
+
+def test_launch_file_respawns_with_keep_going_and_gives_the_recorder_time(monkeypatch):
+    module, _ = load_launch_module(monkeypatch)
+    values = {'scenario': 'default', 'namespace': '', 'time_mode': '', 'record': 'true',
+              'bag': '/tmp/x.mcap', 'keep_going': 'true'}
+
+    class Configuration:                  # what the launch arguments resolve to
+        def __init__(self, key):
+            self.key = key
+
+        def perform(self, context):
+            return values[self.key]
+
+    monkeypatch.setattr(module, 'LaunchConfiguration', Configuration)
+    nodes = {a.kwargs['name']: a.kwargs for a in module._graph(None) if 'executable' in a.kwargs}
+    _, _, specs = graph_nodes('default', bag='/tmp/x.mcap', respawn=True)
+    for spec in specs:
+        kwargs = nodes[spec.name]
+        assert kwargs.get('respawn', False) is spec.respawn, spec.name
+        assert ('sigterm_timeout' in kwargs) is spec.stop_last, spec.name
+    assert nodes['state_estimator']['respawn'] and nodes['bag_recorder']['sigterm_timeout']
+    values['keep_going'] = 'false'
+    nodes = {a.kwargs['name']: a.kwargs for a in module._graph(None) if 'executable' in a.kwargs}
+    assert not any(kwargs.get('respawn') for kwargs in nodes.values())
