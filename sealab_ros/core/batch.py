@@ -55,7 +55,8 @@ import yaml
 from sealab_ros.core import run_summary, waves
 from sealab_ros.core import scenario as scenario_mod
 from sealab_ros.core.damper_laws import LAWS
-from sealab_ros.core.errors import InputError, require_range
+from sealab_ros.core.errors import (InputError, read_yaml_file, require_known_fields,
+                                    require_range)
 from sealab_ros.core.integrators import MODAL_BLOCK, Integrator
 from sealab_ros.core.simulate import _collect, _linear_solution_valid, simulate
 from sealab_ros.core.vessel_file import config_dir
@@ -137,14 +138,7 @@ def sweep_path(name):
 def load_sweep(name_or_path, overrides=None):
     """Read and validate a sweep file; ``overrides`` replace top-level fields (CLI options)."""
     path = sweep_path(name_or_path)
-    if not os.path.isfile(path):
-        raise InputError(path, 'file', name_or_path, 'no such sweep file')
-    with open(path, encoding='utf-8') as handle:
-        try:
-            raw = yaml.safe_load(handle)
-        except yaml.YAMLError as error:
-            raise InputError(path, 'yaml', str(error).splitlines()[0], 'must be valid YAML') \
-                from None
+    raw, _ = read_yaml_file(path, name_or_path, 'sweep file')
     if isinstance(raw, dict) and overrides:
         raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
     return parse_sweep(raw, source=path)
@@ -171,10 +165,7 @@ def _values(source, field, spec):
         return tuple(_number(source, f'{field}[{i}]', v) for i, v in enumerate(spec))
     if not isinstance(spec, dict):
         raise InputError(source, field, spec, f'must be {form}')
-    for key in spec:
-        if key not in RANGE_FIELDS:
-            raise InputError(source, f'{field}.{key}', spec[key],
-                             f'unknown field; allowed: {", ".join(sorted(RANGE_FIELDS))}')
+    require_known_fields(source, spec, RANGE_FIELDS, field)
     for key in ('start', 'stop', 'num'):
         if key not in spec:
             raise InputError(source, f'{field}.{key}', None, f'is required: {form}')
@@ -199,10 +190,7 @@ def parse_sweep(raw, source='sweep'):
     """Validate a sweep mapping into a :class:`Sweep` (every grid value is checked here)."""
     if not isinstance(raw, dict):
         raise InputError(source, '(top level)', type(raw).__name__, 'must be a mapping')
-    for key in raw:
-        if key not in SWEEP_FIELDS:
-            raise InputError(source, key, raw[key],
-                             f'unknown field; allowed: {", ".join(sorted(SWEEP_FIELDS))}')
+    require_known_fields(source, raw, SWEEP_FIELDS)
     if not isinstance(raw.get('scenario'), str):
         raise InputError(source, 'scenario', raw.get('scenario'),
                          'is required: a scenario name in config/scenarios or a path')
@@ -282,10 +270,7 @@ def _parse_optimise(sweep, raw):
     source = sweep.source
     if not isinstance(raw, dict):
         raise InputError(source, 'optimise', raw, 'must be a mapping')
-    for key in raw:
-        if key not in OPTIMISE_FIELDS:
-            raise InputError(source, f'optimise.{key}', raw[key],
-                             f'unknown field; allowed: {", ".join(sorted(OPTIMISE_FIELDS))}')
+    require_known_fields(source, raw, OPTIMISE_FIELDS, 'optimise')
     params = raw.get('parameters')
     if not isinstance(params, dict) or not params:
         raise InputError(source, 'optimise.parameters', params,

@@ -45,3 +45,27 @@ def require_range(source, field, value, low=None, high=None, low_inclusive=True,
     if high is not None and (number > high or (number == high and not high_inclusive)):
         raise InputError(source, field, value, allowed)
     return number
+
+
+def require_known_fields(source, mapping, allowed, prefix=''):
+    """Refuse the first key of ``mapping`` not in ``allowed`` (the field is ``prefix.key``)."""
+    for key in mapping:
+        if key not in allowed:
+            raise InputError(source, f'{prefix}.{key}' if prefix else key, mapping[key],
+                             f'unknown field; allowed: {", ".join(sorted(allowed))}')
+
+
+def read_yaml_file(path, name_or_path, what):
+    """``(raw, text)`` of a YAML file; a missing file or invalid YAML is an InputError."""
+    import os
+
+    import yaml
+    if not os.path.isfile(path):
+        raise InputError(path, 'file', name_or_path, f'no such {what}')
+    with open(path, encoding='utf-8') as handle:
+        text = handle.read()
+    try:
+        return yaml.safe_load(text), text
+    except yaml.YAMLError as error:
+        raise InputError(path, 'yaml', str(error).splitlines()[0], 'must be valid YAML') \
+            from None

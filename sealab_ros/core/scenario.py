@@ -14,7 +14,8 @@ import numpy as np
 import yaml
 
 from sealab_ros.core import waves
-from sealab_ros.core.errors import InputError, require_positive, require_range
+from sealab_ros.core.errors import (InputError, read_yaml_file, require_known_fields,
+                                    require_positive, require_range)
 from sealab_ros.core.model import VesselModel
 from sealab_ros.core.vessel_file import config_dir, load_vessel
 
@@ -88,25 +89,14 @@ def scenario_path(name):
 
 def load_scenario(name_or_path):
     path = scenario_path(name_or_path)
-    if not os.path.isfile(path):
-        raise InputError(path, 'file', name_or_path, 'no such scenario file')
-    with open(path, encoding='utf-8') as handle:
-        text = handle.read()
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise InputError(path, 'yaml', str(error).splitlines()[0], 'must be valid YAML') \
-            from None
+    raw, text = read_yaml_file(path, name_or_path, 'scenario file')
     return parse_scenario(raw, source=path, text=text)
 
 
 def parse_scenario(raw, source='scenario', text=None):
     if not isinstance(raw, dict):
         raise InputError(source, '(top level)', type(raw).__name__, 'must be a mapping')
-    for key in raw:
-        if key not in SCENARIO_FIELDS:
-            raise InputError(source, key, raw[key],
-                             f'unknown field; allowed: {", ".join(sorted(SCENARIO_FIELDS))}')
+    require_known_fields(source, raw, SCENARIO_FIELDS)
     for key in ('vessel', 'sea', 'duration'):
         if key not in raw:
             raise InputError(source, key, None, 'is required (missing field)')
@@ -183,10 +173,7 @@ def _parse_displacement(source, raw):
         return {}
     if not isinstance(raw, dict):
         raise InputError(source, 'displacement', raw, 'must be a mapping with mounts (and names)')
-    for key in raw:
-        if key not in DISPLACEMENT_FIELDS:
-            raise InputError(source, f'displacement.{key}', raw[key],
-                             f'unknown field; allowed: {", ".join(sorted(DISPLACEMENT_FIELDS))}')
+    require_known_fields(source, raw, DISPLACEMENT_FIELDS, 'displacement')
     mounts = raw.get('mounts')
     if not isinstance(mounts, list) or not mounts or not all(isinstance(m, str) for m in mounts):
         raise InputError(source, 'displacement.mounts', mounts,
@@ -205,10 +192,7 @@ def _parse_measured_in(source, raw):
     if not isinstance(raw, dict) or not isinstance(raw.get('scenario'), str):
         raise InputError(source, 'measured_in', raw,
                          'must be a mapping with the truth scenario (and a namespace)')
-    for key in raw:
-        if key not in MEASURED_IN_FIELDS:
-            raise InputError(source, f'measured_in.{key}', raw[key],
-                             f'unknown field; allowed: {", ".join(sorted(MEASURED_IN_FIELDS))}')
+    require_known_fields(source, raw, MEASURED_IN_FIELDS, 'measured_in')
     namespace = str(raw.get('namespace', 'truth')).strip('/')
     if not namespace or not all(part.isidentifier() for part in namespace.split('/')):
         raise InputError(source, 'measured_in.namespace', raw.get('namespace'),
