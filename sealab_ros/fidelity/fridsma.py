@@ -84,6 +84,9 @@ GOAL_TOLERANCE = 0.25
 # base-excitation ratio allows on the paper's own hull motions (Tables 3 and 4).
 CONSISTENCY_FACTOR = 1.25
 
+# The strip estimate before the fit (the vessel file's earlier values): hydrostatic rho g b dx
+# and ~50 N s/m of damping per strip. The full run refits from here.
+PRIOR = (50.0, 724.0)
 STRIPS = ('bottom_1', 'bottom_2', 'bottom_3', 'bottom_4', 'bottom_5')
 CABIN_CG = (0.0, 0.0, 0.4243)
 QUANTITIES = ('heave', 'pitch')
@@ -183,6 +186,24 @@ def regular_wave_run(model, height, lambda_ratio, timing):
                solver=result.solver)
 
 
+def linear_double_amplitudes(model, height, lambda_ratio):
+    """{dof label: double amplitude (m, deg)} of the linear model, no lift-off.
+
+    Frequency response at omega_e with the strips excited by k' eta + c' D eta/Dt, where
+    D eta/Dt = i omega eta (earth-fixed, wave frequency omega): q = (K - w_e^2 M + i w_e C)^-1
+    (E_u + i omega E_v) eta. Exact where no strip lifts off; the time-domain check of it.
+    """
+    k = 2 * math.pi / (lambda_ratio * LENGTH)
+    omega = math.sqrt(waves.G * k)
+    omega_e = float(encounter_frequency(lambda_ratio, model.reference_speed))
+    eta = np.zeros(model.n_inputs, complex)
+    eta[:model.n_probes] = 0.5 * height * np.exp(1j * k * model.probe_xy[:, 0])
+    dynamic = model.K - omega_e ** 2 * model.M + 1j * omega_e * model.C
+    q = np.linalg.solve(dynamic, (model.E_u + 1j * omega * model.E_v) @ eta)
+    return {label: float(2 * abs(q[i]) * (math.degrees(1) if label.endswith('pitch') else 1))
+            for i, label in enumerate(model.dof_labels)}
+
+
 def table_runs(model, timing):
     """{H/b: [Run per lambda/L]} over the paper's grid."""
     return {hb: [regular_wave_run(model, hb * BEAM, lr, timing) for lr in LAMBDA_RATIOS]
@@ -198,16 +219,13 @@ def _log_misfit(runs):
     return np.array(res)
 
 
-def calibrate(timing=FULL, start=None):
+def calibrate(timing=FULL, start=PRIOR):
     """Fit the strip damping and stiffness on the bare-hull Table 3 (20 numbers).
 
     ``scipy.optimize.least_squares`` on log(ours / paper) of the heave and pitch double
     amplitudes, time domain with lift-off (log: the small short-wave motions count as much as
     the large ones). Returns (damping N s/m, stiffness N/m, rms log misfit, fit result).
     """
-    base = build_model(VESSEL, variant='bare_hull')
-    start = strip_coefficients(base) if start is None else start
-
     def misfit(p):
         model = build_model(VESSEL, variant='bare_hull', overrides=hull_overrides(*p))
         return _log_misfit(table_runs(model, timing))
@@ -306,13 +324,14 @@ def run(out_dir, quick=False):
         None, stiffness / hydrostatic, 'fitted',
         f'k\' = {stiffness:.0f} N/m per strip; 1 = hydrostatic only, the rest is planing lift'))
     if not quick:
-        c_fit, k_fit, rms, _ = calibrate(timing)
+        c_fit, k_fit, rms, fit = calibrate(timing)
         comparisons.append(Comparison(
             'Table 3 fit', 'refit now (full run)', 'strip damping c\'', 'N s/m', damping,
-            c_fit, 'derived', f'paper column = vessel file; rms log misfit {rms:.3f}'))
+            c_fit, 'derived', f'paper column = vessel file; from the prior {PRIOR[0]:g} N s/m,'
+            f' {fit.nfev} evaluations, rms log misfit {rms:.3f}'))
         comparisons.append(Comparison(
             'Table 3 fit', 'refit now (full run)', 'strip stiffness k\'', 'N/m', stiffness,
-            k_fit, 'derived', 'paper column = vessel file'))
+            k_fit, 'derived', f'paper column = vessel file; from the prior {PRIOR[1]:g} N/m'))
 
     bare_runs = table_runs(bare, timing)
     rigid_runs = table_runs(rigid, timing)
