@@ -67,22 +67,23 @@ elements:
   # f = k' (eta - w) + c' (D eta/Dt - w'), k' = hydrostatic rho g b dx (724 N/m) plus planing
   # lift, c' = 2-D radiation damping plus the speed term U dm_a/dx. The two values below were
   # FITTED on the bare-hull Table 3 (all 20 heave and pitch double amplitudes) by
-  # sealab_ros/fidelity/fridsma.py (calibrate): scipy.optimize.least_squares on
-  # log(ours / paper), time domain with lift-off, the contacts fed the earth-fixed surface
-  # velocity D eta/Dt as elevation rate; rms log misfit 0.18. k' = 1702 N/m is 2.35 x the
-  # hydrostatic value (k33 = 8510 N/m over the five strips, k55 = sum k x^2 = 982 N m/rad).
+  # sealab_ros/fidelity/fridsma.py (calibrate): least squares on log(ours / paper), a coarse
+  # grid then Nelder-Mead (scipy.optimize), time domain with lift-off, the contacts fed the
+  # earth-fixed surface velocity D eta/Dt as elevation rate; rms log misfit 0.179. k' = 1795.5
+  # N/m is 2.48 x the hydrostatic value (k33 = 8978 N/m over the five strips, k55 = sum k x^2
+  # = 1036 N m/rad).
   # E3, E5 of (14)-(15) are the sums of k' eta + c' D eta/Dt over the strips. Tables 4 and 7
   # are predicted with these values, nothing else tuned.
-  - {type: water_contact, name: bottom_1, point: keel_1, probe: strip_1, stiffness: 1702.0,
-     damping: 144.4, lift_off: true}
-  - {type: water_contact, name: bottom_2, point: keel_2, probe: strip_2, stiffness: 1702.0,
-     damping: 144.4, lift_off: true}
-  - {type: water_contact, name: bottom_3, point: keel_3, probe: strip_3, stiffness: 1702.0,
-     damping: 144.4, lift_off: true}
-  - {type: water_contact, name: bottom_4, point: keel_4, probe: strip_4, stiffness: 1702.0,
-     damping: 144.4, lift_off: true}
-  - {type: water_contact, name: bottom_5, point: keel_5, probe: strip_5, stiffness: 1702.0,
-     damping: 144.4, lift_off: true}
+  - {type: water_contact, name: bottom_1, point: keel_1, probe: strip_1, stiffness: 1795.5,
+     damping: 153.4, lift_off: true}
+  - {type: water_contact, name: bottom_2, point: keel_2, probe: strip_2, stiffness: 1795.5,
+     damping: 153.4, lift_off: true}
+  - {type: water_contact, name: bottom_3, point: keel_3, probe: strip_3, stiffness: 1795.5,
+     damping: 153.4, lift_off: true}
+  - {type: water_contact, name: bottom_4, point: keel_4, probe: strip_4, stiffness: 1795.5,
+     damping: 153.4, lift_off: true}
+  - {type: water_contact, name: bottom_5, point: keel_5, probe: strip_5, stiffness: 1795.5,
+     damping: 153.4, lift_off: true}
   # Added mass: 2-D high-frequency heave value of a flat section rho pi b^2 / 8 = 36.2 kg/m over
   # the 1.2 m wetted length with a 3-D end reduction of 0.7 (Faltinsen 2005, ch. 7): a33 = 30.4
   # kg; a55 = a33 * mean(x^2) over the strips = 30.4 * 0.1127 = 3.43 kg m^2; a35 = a53 =

@@ -222,17 +222,31 @@ def _log_misfit(runs):
 def calibrate(timing=FULL, start=PRIOR):
     """Fit the strip damping and stiffness on the bare-hull Table 3 (20 numbers).
 
-    ``scipy.optimize.least_squares`` on log(ours / paper) of the heave and pitch double
-    amplitudes, time domain with lift-off (log: the small short-wave motions count as much as
-    the large ones). Returns (damping N s/m, stiffness N/m, rms log misfit, fit result).
+    Least squares on log(ours / paper) of the heave and pitch double amplitudes (log: the
+    small short-wave motions count as much as the large ones), every value a time-domain run
+    with lift-off. The misfit has a long flat valley along c'/k' ~ 0.085 s with kinks where
+    strips start to lift off, where gradient steps stall, so: a coarse grid
+    (``scipy.optimize.brute``, quick runs, around ``start``) and then Nelder-Mead
+    (``scipy.optimize.minimize``) on the sum of squares at ``timing``.
+    Returns (damping N s/m, stiffness N/m, rms log misfit, minimize result).
     """
-    def misfit(p):
-        model = build_model(VESSEL, variant='bare_hull', overrides=hull_overrides(*p))
-        return _log_misfit(table_runs(model, timing))
-    fit = scipy.optimize.least_squares(misfit, start, bounds=([1.0, 100.0], [2000.0, 20000.0]),
-                                       x_scale=[50.0, 500.0], diff_step=0.02, xtol=1e-3,
-                                       ftol=1e-4)
-    return float(fit.x[0]), float(fit.x[1]), float(np.sqrt(np.mean(fit.fun ** 2))), fit
+    scale = np.array([100.0, 1000.0])       # N s/m, N/m: the simplex works on O(1) numbers
+
+    def misfit(p, run_timing):
+        c, k = np.asarray(p) * scale
+        if c <= 0 or k <= 0:
+            return 1e6
+        model = build_model(VESSEL, variant='bare_hull', overrides=hull_overrides(c, k))
+        return float(np.sum(_log_misfit(table_runs(model, run_timing)) ** 2))
+    c0, k0 = start
+    grid = (slice(c0 / scale[0], 5 * c0 / scale[0], c0 / scale[0]),
+            slice(k0 / scale[1], 3.5 * k0 / scale[1], 0.5 * k0 / scale[1]))
+    first = scipy.optimize.brute(misfit, grid, args=(QUICK,), finish=None)
+    fit = scipy.optimize.minimize(misfit, first, args=(timing,), method='Nelder-Mead',
+                                  options=dict(xatol=5e-3, fatol=1e-4, initial_simplex=[
+                                      first, first * [1.1, 1.0], first * [1.0, 1.1]]))
+    c, k = fit.x * scale
+    return float(c), float(k), float(math.sqrt(fit.fun / (4 * len(LAMBDA_RATIOS)))), fit
 
 
 def driven_hull_model():
@@ -328,7 +342,7 @@ def run(out_dir, quick=False):
         comparisons.append(Comparison(
             'Table 3 fit', 'refit now (full run)', 'strip damping c\'', 'N s/m', damping,
             c_fit, 'derived', f'paper column = vessel file; from the prior {PRIOR[0]:g} N s/m,'
-            f' {fit.nfev} evaluations, rms log misfit {rms:.3f}'))
+            f' grid + {fit.nfev} Nelder-Mead runs, rms log misfit {rms:.3f}'))
         comparisons.append(Comparison(
             'Table 3 fit', 'refit now (full run)', 'strip stiffness k\'', 'N/m', stiffness,
             k_fit, 'derived', f'paper column = vessel file; from the prior {PRIOR[1]:g} N/m'))
