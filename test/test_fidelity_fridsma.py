@@ -155,26 +155,33 @@ def test_table4_predicted_within_35_percent_from_lambda_3(quick, hb, lr, quantit
     assert abs(row.relative_difference) < 0.35
 
 
-@pytest.mark.parametrize('hb, lr', [(hb, lr) for hb in HEIGHT_RATIOS for lr in LAMBDA_RATIOS])
+# Where strips lift off (H/b 0.222, lambda/L 1 and 2) the hull motion is not one harmonic and
+# its slow part rings the 0.57 Hz cabin mode: the cabin's double amplitude there depends on the
+# window (0.0004-0.0007 m at lambda/L 1), so no single ratio holds.
+WET_CELLS = [(0.111, lr) for lr in LAMBDA_RATIOS] + [(0.222, lr) for lr in (3.0, 4.0, 6.0)]
+
+
+@pytest.mark.parametrize('hb, lr', WET_CELLS)
 def test_suspended_cabin_follows_hull_by_the_base_excitation_ratio(quick, hb, lr):
-    """Exact for a sinusoidal hull motion. Where strips lift off, the hull's mean position
-    shifts as the wave builds up and rings the 0.57 Hz cabin mode: a wider tolerance there."""
     ratios = dict(zip(('heave', 'pitch'), fridsma.suspension_ratio(
         fridsma.encounter_frequency(lr))))
     for quantity, ratio in ratios.items():
         cabin = _row(quick, 'Table 7', hb, lr, f'suspended cabin {quantity}')
         hull = _row(quick, 'Fig. 13', hb, lr, f'hull under the suspended cabin {quantity}')
-        tolerance = 0.02 if ' 0 % of strip time dry' in hull.note else 0.20
-        assert cabin.ours / hull.ours == pytest.approx(ratio[0], rel=tolerance)
+        assert ' 0 % of strip time dry' in hull.note
+        assert cabin.ours / hull.ours == pytest.approx(ratio[0], rel=0.02)
 
 
-# Pitch at H/b 0.111, lambda/L 6 is left out: -25.0 % (quick) / -25.1 % (full), on the edge.
+# The five cells the goal keeps (Table 7 above 0.005 m / 0.5 deg and consistent with Table 6).
+# Strict xfails: measured misses of the goal (quick and full runs alike).
 @pytest.mark.parametrize('hb, lr, quantity', [
     (0.222, 4.0, 'heave'), (0.222, 6.0, 'pitch'),
     pytest.param(0.111, 3.0, 'heave', marks=pytest.mark.xfail(
-        strict=True, reason='-30 %: hull heave 17-20 % low at lambda/L 3; Table 7 > T x hull')),
+        strict=True, reason='-32 %: bare hull 18 % low in the fit; Table 7 > T x hull')),
     pytest.param(0.222, 3.0, 'heave', marks=pytest.mark.xfail(
-        strict=True, reason='-30 %: hull heave low at lambda/L 3, Table 7 above T x hull'))])
+        strict=True, reason='-32 %: Table 7 above T x hull at lambda/L 3')),
+    pytest.param(0.111, 6.0, 'pitch', marks=pytest.mark.xfail(
+        strict=True, reason='-26 %: hull pitch 8 % low at lambda/L 6 (Table 3 fit)'))])
 def test_table7_consistent_cells_within_25_percent(quick, hb, lr, quantity):
     row = _row(quick, 'Table 7', hb, lr, f'suspended cabin {quantity}')
     assert row.status == 'predicted'
