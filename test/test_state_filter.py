@@ -137,7 +137,7 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic): every one of these is outside its 95 % bound, so they
 # are strict xfails: they document the gap and fail loudly if the filter starts to meet it.
 NEES_NIS_STATUS = {
-    'fridsma_cabin': 'NEES 19.3 above [13.0, 15.1] (over-confident); NIS 7.6 inside',
+    'fridsma_cabin': 'NEES 8.0 and NIS 5.1 below [13.0, 15.1], [7.2, 8.8] (conservative)',
     'rescue_catamaran': 'NEES 9.8 and NIS 2.6 below their bounds (conservative)',
     'sealab_three_wing': 'NEES 95, NIS 74: the skids leave the water (not linear)',
 }
