@@ -88,6 +88,7 @@ CONSISTENCY_FACTOR = 1.25
 # and ~50 N s/m of damping per strip. The full run refits from here.
 PRIOR = (50.0, 724.0)
 STRIPS = ('bottom_1', 'bottom_2', 'bottom_3', 'bottom_4', 'bottom_5')
+STRIP_LENGTH = 0.24             # the vessel file's five strips over the 1.2 m wetted length
 CABIN_CG = (0.0, 0.0, 0.4243)
 QUANTITIES = ('heave', 'pitch')
 
@@ -326,8 +327,8 @@ def run(out_dir, quick=False):
     rigid = build_model(VESSEL, variant='rigid_cabin')
     suspended = build_model(VESSEL)
     damping, stiffness = strip_coefficients(bare)
-    rho, g = 1025.0, waves.G
-    hydrostatic = rho * g * BEAM * 0.24        # one 0.24 m strip of the 0.3 m wide bottom
+    rho, g = bare.spec.water_density, bare.gravity
+    hydrostatic = rho * g * BEAM * STRIP_LENGTH
 
     # --- the hull coefficients: fitted on Table 3 (the vessel file holds the fit)
     comparisons.append(Comparison(
@@ -373,7 +374,7 @@ def run(out_dir, quick=False):
         'Tables 2, 3', _case(0.222, 2), 'bare-hull pitch: Table 2 "double amplitude" (paper) '
         'against Table 3', 'deg', TABLE2_MEDIUM[1], TABLE3[0.222][1][1], 'check',
         'same case: Table 3 lists double amplitudes'))
-    long_wave = [run_.hull[0] / (0.222 * BEAM) for run_ in (bare_runs[0.222][-1],)][0]
+    long_wave = bare_runs[0.222][-1].hull[0] / (0.222 * BEAM)
     comparisons.append(Comparison(
         'Table 3', _case(0.222, 6), 'bare-hull heave / wave height (double amplitudes)', '-',
         TABLE3[0.222][0][-1] / (0.222 * BEAM), long_wave, 'check',
