@@ -107,3 +107,55 @@ variants:
   driven_pontoons:
     description: pontoon heave prescribed (measured or reconstructed displacement in)
     drive_bodies: [pontoon_left, pontoon_right]
+  # The articulated system of sections 2.2.2 and 3.1 (Figs. 3, 5). The base file above is the
+  # lumped model of equation (1): both suspensions act on the platform itself, i.e. *without* the
+  # spherical joint, and with no pitch. The two variants below share one layout (YAML anchor):
+  # the platform gains pitch; its rear arch is rigid with it and hinged to each pontoon (pitch
+  # free, translation shared: modelled as a stiff link, 200 kN/m, ~15 Hz, far above the 0.8 Hz
+  # input and the 2-3 Hz suspension modes); its front rests on a front arch that carries the two
+  # suspensions. 'articulated' puts the arch on a spherical joint (it rolls on its own);
+  # 'arch_fixed' welds it to the platform, the paper's "without spherical joint" (Table 8).
+  # Not in the paper, assumed: arch and hinge stations x = +-0.9 m, arch 5 kg (a 1.63 m tube
+  # arch, roll inertia m W^2/12 = 1.1 kg m^2), platform pitch inertia 30 kg m^2 (Table 1 gives
+  # roll only), pontoon pitch inertia m L^2/12 = 64 kg m^2 and pitch added mass a33 L_w^2/12.
+  articulated: &arched_layout
+    description: >-
+      front arch on a spherical joint to the platform, suspensions under the arch ends, rear
+      arch hinged to the pontoons (sections 2.2.2, 3.1; Table 8 "with spherical joint")
+    add_bodies:
+      front_arch: {mass: 5.0, inertia: {roll: 1.1}, cg: [0.9, 0.0, 0.45], dofs: [roll]}
+    add_points:
+      arch_left: {body: front_arch, at: [0.9, 0.815, 0.3]}
+      arch_right: {body: front_arch, at: [0.9, -0.815, 0.3]}
+      pontoon_left_front_top: {body: pontoon_left, at: [0.9, 0.815, 0.15]}
+      pontoon_right_front_top: {body: pontoon_right, at: [0.9, -0.815, 0.15]}
+      platform_rear_left: {body: platform, at: [-0.9, 0.815, 0.15]}
+      platform_rear_right: {body: platform, at: [-0.9, -0.815, 0.15]}
+      pontoon_left_rear_hinge: {body: pontoon_left, at: [-0.9, 0.815, 0.15]}
+      pontoon_right_rear_hinge: {body: pontoon_right, at: [-0.9, -0.815, 0.15]}
+    add_elements:
+      - {type: suspension, name: rear_hinge_left, upper: platform_rear_left,
+         lower: pontoon_left_rear_hinge, stiffness: 200000.0, damping: 600.0}
+      - {type: suspension, name: rear_hinge_right, upper: platform_rear_right,
+         lower: pontoon_right_rear_hinge, stiffness: 200000.0, damping: 600.0}
+    spherical_joins: [{body: front_arch, to: platform, at: [0.9, 0.0, 0.45]}]
+    set:
+      bodies.platform.dofs: [heave, roll, pitch]
+      bodies.platform.inertia: {roll: 22.25, pitch: 30.0}
+      bodies.pontoon_left.dofs: [heave, pitch]
+      bodies.pontoon_left.inertia: {pitch: 64.4}
+      bodies.pontoon_right.dofs: [heave, pitch]
+      bodies.pontoon_right.inertia: {pitch: 64.4}
+      elements.added_mass_left.added_mass: [[57.0, 0.0], [0.0, 58.2]]
+      elements.added_mass_right.added_mass: [[57.0, 0.0], [0.0, 58.2]]
+      elements.suspension_left.upper: arch_left
+      elements.suspension_left.lower: pontoon_left_front_top
+      elements.suspension_right.upper: arch_right
+      elements.suspension_right.lower: pontoon_right_front_top
+  arch_fixed:
+    <<: *arched_layout
+    description: >-
+      the articulated layout with the front arch welded to the platform (Table 8 "without
+      spherical joint")
+    spherical_joins: []
+    rigid_joins: [{body: front_arch, to: platform}]

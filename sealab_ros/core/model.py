@@ -83,6 +83,19 @@ class VesselModel:
                 name = joins[name]
             return name
         self.carrier = {b.name: carrier(b.name) for b in spec.bodies}
+        # Ball-jointed bodies: body -> (host, joint point). Their translation is the host's at
+        # the joint; a chain must end at a body with a translation of its own.
+        self.spherical = {body: (to, np.asarray(at, float))
+                          for body, to, at in spec.spherical_joins}
+        for body in self.spherical:
+            seen = {body}
+            host = self.carrier[self.spherical[body][0]]
+            while host in self.spherical:
+                if host in seen:
+                    raise InputError(self.source, 'spherical_joins', body,
+                                     'must not form a loop')
+                seen.add(host)
+                host = self.carrier[self.spherical[host][0]]
         self.dof_labels = []
         self.input_labels = [f'sea:{p}' for p in spec.probes]
         self._dof_col = {}
@@ -124,12 +137,25 @@ class VesselModel:
         return q_row, u_row
 
     def point_kinematics(self, body_name, at):
-        """Small-motion kinematics of a point fixed to a body (rigid joins followed)."""
+        """Small-motion kinematics of a point fixed to a body (rigid and ball joints followed).
+
+        A ball-jointed body moves its point like the host's joint point J plus its own rotation
+        about J: ``w = w_host(J) + (y - y_J) roll - (x - x_J) pitch``.
+        """
         host = self.spec.body(self.carrier[body_name])
-        dx, dy, dz = (np.asarray(at, float) - np.asarray(host.cg, float))
-        heave_q, heave_u = self._dof_rows(host.name, 'heave')
         roll_q, roll_u = self._dof_rows(host.name, 'roll')
         pitch_q, pitch_u = self._dof_rows(host.name, 'pitch')
+        if host.name in self.spherical:
+            to, joint = self.spherical[host.name]
+            base = self.point_kinematics(to, joint)
+            dx, dy, dz = np.asarray(at, float) - joint
+            return PointKinematics(
+                vertical_q=base.vertical_q + dy * roll_q - dx * pitch_q,
+                vertical_u=base.vertical_u + dy * roll_u - dx * pitch_u,
+                surge_q=base.surge_q + dz * pitch_q, sway_q=base.sway_q - dz * roll_q,
+                roll_q=roll_q, pitch_q=pitch_q)
+        dx, dy, dz = (np.asarray(at, float) - np.asarray(host.cg, float))
+        heave_q, heave_u = self._dof_rows(host.name, 'heave')
         return PointKinematics(
             vertical_q=heave_q + dy * roll_q - dx * pitch_q,
             vertical_u=heave_u + dy * roll_u - dx * pitch_u,

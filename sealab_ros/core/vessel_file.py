@@ -15,8 +15,13 @@ A vessel is data, not code. A file lists
   (added mass, damping and restoring matrices over one body's dofs, with forward-speed terms) and
   ``foil`` (quasi-steady lift, F = A q' + B q of the SEALAB paper).
 - ``sensor_mounts``: named points where IMUs sit, ``{body: NAME, at: [x, y, z]}``.
-- ``variants``: named edits of the same vessel (``remove_bodies``, ``remove_elements``,
-  ``rigid_joins``, ``drive_bodies``, ``set`` of dotted fields), selected as ``name:variant``.
+- ``spherical_joins``: ``{body: B, to: H, at: [x, y, z]}``: B's translation follows H's point
+  ``at`` (a ball joint) while B keeps its own rotations (its ``dofs``, which therefore must not
+  include heave); e.g. the rescue catamaran's front arch on its spherical joint.
+- ``variants``: named edits of the same vessel (``add_bodies``, ``add_points``,
+  ``add_elements``, ``remove_bodies``, ``remove_elements``, ``rigid_joins``,
+  ``spherical_joins``, ``drive_bodies``, ``set`` of dotted fields), selected as
+  ``name:variant``.
 
 Axes follow REP 103 (x forward, y left, z up). Every refused field raises
 :class:`~sealab_ros.core.errors.InputError` naming the file, the field, the value and what is
@@ -109,6 +114,7 @@ class VesselSpec:
     rigid_joins: tuple = ()
     path: str = ''
     cabin: str = ''
+    spherical_joins: tuple = ()     # (body, host, joint point (x, y, z))
 
     def body(self, name):
         for body in self.bodies:
@@ -183,12 +189,30 @@ def _apply_variant(raw, edit, source, variant):
     where = f'variants.{variant}'
     if not isinstance(edit, dict):
         raise InputError(source, where, edit, 'must be a mapping of edits')
-    known = {'description', 'remove_bodies', 'remove_elements', 'rigid_joins', 'drive_bodies',
-             'set'}
+    known = {'description', 'add_bodies', 'add_points', 'add_elements', 'remove_bodies',
+             'remove_elements', 'rigid_joins', 'spherical_joins', 'drive_bodies', 'set'}
     for key in edit:
         if key not in known:
             raise InputError(source, f'{where}.{key}', edit[key],
                              f'unknown edit; allowed: {", ".join(sorted(known))}')
+    # Additions first, so that the removals, joins and dotted sets below can refer to them.
+    for key in ('bodies', 'points'):
+        added = edit.get(f'add_{key}') or {}
+        if not isinstance(added, dict):
+            raise InputError(source, f'{where}.add_{key}', added, f'must be a mapping of {key}')
+        if raw.get(key) is None:
+            raw[key] = {}
+        existing = raw[key]
+        for name, spec in added.items():
+            if name in existing:
+                raise InputError(source, f'{where}.add_{key}', name, f'must not repeat one of '
+                                 f'the {key}: {", ".join(sorted(existing))}')
+            existing[name] = spec
+    added_elements = edit.get('add_elements') or []
+    if not isinstance(added_elements, list):
+        raise InputError(source, f'{where}.add_elements', added_elements,
+                         'must be a list of elements')
+    raw['elements'] = list(raw.get('elements') or []) + list(added_elements)
     bodies = raw.get('bodies') or {}
     removed = set(edit.get('remove_bodies') or [])
     for name in removed:
@@ -217,9 +241,9 @@ def _apply_variant(raw, edit, source, variant):
             continue
         kept.append(element)
     raw['elements'] = kept
-    joins = edit.get('rigid_joins') or []
-    if joins:
-        raw['rigid_joins'] = joins
+    for key in ('rigid_joins', 'spherical_joins'):
+        if key in edit:     # replaces the file's list (an empty list clears it)
+            raw[key] = edit[key] or []
     drive = edit.get('drive_bodies') or []
     for name in drive:
         if name not in bodies:
@@ -283,7 +307,7 @@ def _check_keys(mapping, allowed, source, where):
 def _parse(raw, source, variant):
     _check_keys(raw, {'name', 'source', 'description', 'gravity', 'water_density', 'speed',
                       'bodies', 'points', 'probes', 'elements', 'sensor_mounts', 'rigid_joins',
-                      'notes', 'cabin'}, source, '(top level)')
+                      'spherical_joins', 'notes', 'cabin'}, source, '(top level)')
     name = str(_require(raw, 'name', source, '(top level)'))
     gravity = require_positive(source, 'gravity', raw.get('gravity', GRAVITY_DEFAULT), 'm/s^2')
     rho = require_positive(source, 'water_density',
@@ -388,6 +412,7 @@ def _parse(raw, source, variant):
             if value not in body_names:
                 raise InputError(source, f'{where}.{key}', value, 'must name a body')
         joins.append((body, to))
+    spherical = _parse_spherical_joins(raw.get('spherical_joins') or [], source, bodies, joins)
 
     # The body whose motions the seakeeping report judges (cabin, platform or hull).
     cabin = raw.get('cabin')
@@ -400,8 +425,37 @@ def _parse(raw, source, variant):
                       water_density=rho, speed=speed, bodies=tuple(bodies), points=points,
                       probes=probes, elements=tuple(elements), sensor_mounts=mounts,
                       variant=variant, rigid_joins=tuple(joins), path=str(source),
-                      cabin=cabin)
+                      cabin=cabin, spherical_joins=spherical)
     return spec
+
+
+def _parse_spherical_joins(raw_joins, source, bodies, rigid_joins):
+    """((body, host, at), ...): ball joints; the body keeps only rotations of its own."""
+    if not isinstance(raw_joins, list):
+        raise InputError(source, 'spherical_joins', raw_joins,
+                         'must be a list of {body, to, at} mappings')
+    by_name = {b.name: b for b in bodies}
+    rigid_bodies = {body for body, _ in rigid_joins}
+    joins = []
+    for index, join in enumerate(raw_joins):
+        where = f'spherical_joins[{index}]'
+        _check_keys(join if isinstance(join, dict) else {}, {'body', 'to', 'at'}, source, where)
+        body = _require(join, 'body', source, where)
+        to = _require(join, 'to', source, where)
+        for key, value in (('body', body), ('to', to)):
+            if value not in by_name:
+                raise InputError(source, f'{where}.{key}', value, 'must name a body')
+        if body == to:
+            raise InputError(source, f'{where}.to', to, 'must differ from body')
+        if 'heave' in by_name[body].dofs:
+            raise InputError(source, f'{where}.body', body, 'its dofs must be rotations only '
+                             '(roll, pitch): a ball joint fixes its translation to the host')
+        if by_name[body].driven or body in rigid_bodies or body in {j[0] for j in joins}:
+            raise InputError(source, f'{where}.body', body, 'must be a free body joined only '
+                             'once (not driven, not also rigidly joined)')
+        at = _vector(source, f'{where}.at', _require(join, 'at', source, where), 3)
+        joins.append((body, to, at))
+    return tuple(joins)
 
 
 def _end(spec, key, source, where, points, probes, allow_ground=True):
