@@ -243,18 +243,46 @@ def quarter_car_acceleration(k1, m1, m2, k2, c, frequency):
     return abs(w * w * z[1])
 
 
-def quarter_car_interior_optima(k1_values, m1_values, c_values):
-    """(k1, m1, argmin c) where the harmonic 0.8 Hz response of equation (1)'s heave part has
-    its minimum over ``c_values`` strictly inside the range (an optimum, not an end)."""
+def quarter_car_interior_optima(k1_values, m1_values, c_values,
+                                frequency=waves.IMPACT_FREQUENCY):
+    """(k1, m1, argmin c) where the harmonic response of equation (1)'s heave part has its
+    minimum over ``c_values`` strictly inside the range (an optimum, not an end)."""
     found = []
     for m1 in m1_values:
         for k1 in k1_values:
-            acc = [quarter_car_acceleration(k1, m1, M_PLATFORM / 2, K_REF, c,
-                                            waves.IMPACT_FREQUENCY) for c in c_values]
+            acc = [quarter_car_acceleration(k1, m1, M_PLATFORM / 2, K_REF, c, frequency)
+                   for c in c_values]
             i = int(np.argmin(acc))
             if 0 < i < len(c_values) - 1:
                 found.append((k1, m1, c_values[i]))
     return found
+
+
+# Input shapes of period 1 / 0.8 Hz and unit peak, for the input-shape sensitivity (derived).
+INPUT_SHAPES = {
+    'sine': lambda p: np.sin(2 * math.pi * p),
+    'triangle': lambda p: 1.0 - 4.0 * np.abs(p - np.floor(p + 0.5)),
+    'rectified sine': lambda p: np.abs(np.sin(math.pi * p)),
+    'half-sine pulse, 50 % duty': lambda p: np.where(p % 1.0 < 0.5, np.sin(2 * math.pi * p),
+                                                     0.0),
+}
+
+
+def periodic_input_rms(shape, c_per_side, frequency=waves.IMPACT_FREQUENCY, harmonics=200,
+                       samples=4096):
+    """Steady RMS platform acceleration per metre of a periodic pontoon displacement of the
+    lumped heave model (m_2 on 2 k, 2 c; pontoons driven in phase): the input's Fourier
+    harmonics W_n (``np.fft.rfft``) through the base-excitation transmissibility,
+    RMS^2 = sum_n (n omega)^4 |W_n|^2 T(r_n, zeta)^2 / 2 (Rao eq. 3.68 per harmonic)."""
+    phase = np.arange(samples) / samples
+    w = INPUT_SHAPES[shape](phase)
+    W = np.abs(np.fft.rfft(w - w.mean()))[1:harmonics + 1] * 2.0 / samples
+    n = np.arange(1, len(W) + 1)
+    omega_n = math.sqrt(2 * K_REF / M_PLATFORM)
+    zeta = 2 * c_per_side / (2 * math.sqrt(2 * K_REF * M_PLATFORM))
+    r = n * 2 * math.pi * frequency / omega_n
+    T2 = (1 + (2 * zeta * r) ** 2) / ((1 - r * r) ** 2 + (2 * zeta * r) ** 2)
+    return float(np.sqrt(np.sum((n * 2 * math.pi * frequency) ** 4 * W ** 2 * T2) / 2))
 
 
 def natural_frequencies(model):
@@ -423,6 +451,17 @@ def run(out_dir, quick=False):
                            'check', f'c scanned {c_scan[0]:g}-{c_scan[-1]:g} N s/m: a harmonic '
                            '0.8 Hz input never gives a minimum inside the range'
                            + (f'; found at {interior[:3]}' if interior else '')))
+    # What the optimum would be for other input shapes of the same period (the paper shows the
+    # input only in its Fig. 11, which the seed lacks).
+    c_fine = np.linspace(20.0, 1000.0, 197)
+    for shape in INPUT_SHAPES:
+        values = [periodic_input_rms(shape, c) for c in c_fine]
+        best = float(c_fine[_argmin(values)])
+        at_end = ' (at the end of the scan: no optimum)' if best in (20.0, 1000.0) else ''
+        rows.append(Comparison('section 4.1', f'large heave, 0.8 Hz {shape} input',
+                               'damping optimum (lumped heave model)', 'N s/m', C_OPT_PAPER,
+                               best, 'derived', 'sensitivity to the unstated input shape; c '
+                               'scanned 20-1000 N s/m' + at_end))
     printed, consistent = printed_eq1_roll_damping(K_REF, C_REF, 22.25, 1.63)
     rows.append(Comparison('eq. (1)', 'roll row, pontoons held, c 294 N s/m',
                            'roll-mode damping ratio', '-', printed, consistent, 'check',
@@ -486,6 +525,12 @@ def run(out_dir, quick=False):
     rows.append(Comparison('Table 8', '0.05-0.5 m', 'spread of heave / amplitude, without '
                            'joint', '%', None, 100 * (max(gains) - min(gains)) / min(gains),
                            'check', f'{min(gains):.4f}-{max(gains):.4f}: linear in amplitude'))
+    # Equation (1) with the pontoons driven in phase cannot amplify the heave more than an
+    # undamped suspension does: T <= 1 / (1 - r^2) for r < 1 (Rao eq. 3.68 at zeta = 0).
+    rows.append(Comparison('Table 8', 'without joint, 0.05-0.5 m', 'heave amplitude / input '
+                           'amplitude', '-', float(np.mean(gains)), 1.0 / (1.0 - ratio ** 2),
+                           'check', 'ours: the bound 1 / (1 - r^2) of eq. (1) at 0.8 Hz, k 4500 '
+                           'N/m, m_2 43 kg for any damping; the printed gain exceeds it'))
     roll_art = [t8[a]['articulated']['rms_roll_deg'] for a in t8_amplitudes]
     roll_fix = [t8[a]['arch_fixed']['rms_roll_deg'] for a in t8_amplitudes]
     rows.append(Comparison('Fig. 17(c)', f'bow wave {t8_amplitudes[-1]} m',
