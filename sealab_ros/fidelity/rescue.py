@@ -531,6 +531,16 @@ def run(out_dir, quick=False):
                            'amplitude', '-', float(np.mean(gains)), 1.0 / (1.0 - ratio ** 2),
                            'check', 'ours: the bound 1 / (1 - r^2) of eq. (1) at 0.8 Hz, k 4500 '
                            'N/m, m_2 43 kg for any damping; the printed gain exceeds it'))
+    # Why our bow-wave heave is tiny: the input's phases at the four attachment points.
+    lags = [waves.impact_input('bow_wave', 1.0, probe_x=np.array([x]), probe_y=np.array([y]),
+                               t=np.zeros(1)).phase_lag[0]
+            for x in ARCH_STATIONS for y in PONTOON_Y.values()]
+    rows.append(Comparison('Table 8', 'bow wave (waves.impact_input, 135 deg, 0.8 Hz)',
+                           'in-phase part of the input at the 4 attachment points', '-', None,
+                           float(abs(np.mean(np.exp(-1j * np.array(lags))))), 'derived',
+                           '|mean exp(-i lag)|: the 2.44 m wave puts the diagonal corners half '
+                           'a wavelength apart, so the platform sees almost no heave input; the '
+                           'paper\'s 1.25 A heave needs an (unstated) in-phase input'))
     roll_art = [t8[a]['articulated']['rms_roll_deg'] for a in t8_amplitudes]
     roll_fix = [t8[a]['arch_fixed']['rms_roll_deg'] for a in t8_amplitudes]
     rows.append(Comparison('Fig. 17(c)', f'bow wave {t8_amplitudes[-1]} m',
@@ -543,7 +553,7 @@ def run(out_dir, quick=False):
                       ', '.join(f'{a} m: {h:.1f} %' for a, h in zip(t8_amplitudes, heave_red))))
 
     figures += _figures(out_dir, sweeps, tank, t8, t8_amplitudes)
-    notes = _notes(settings, quick, optimum)
+    notes = _notes(settings, quick, optimum) + _layout_tables(sweeps, free, tank, t8)
     return PaperResult(PAPER, TITLE, rows, goals, [str(f) for f in figures], notes)
 
 
@@ -558,6 +568,66 @@ and `rigid` in JONSWAP stand-ins for the tank records. Nothing was fitted on a p
 every row is predicted or a check. Damping optimum found on the Table 2 grid (large heave):
 {', '.join(f'{a} m -> {c:g} N s/m' for a, c in optimum.items())}.
 """
+
+
+def _layout_tables(sweeps, free, tank, t8):
+    """The measured numbers in the paper's layout (Markdown)."""
+    out = []
+    amps = ' | '.join(f'{a} m' for a in AMPLITUDES)
+    rule = '|---' * (len(AMPLITUDES) + 2) + '|'
+    for (case, kind), sweep in sweeps.items():
+        title = {('large_heave', 'damping'): 'Table 2 / Fig. 12: large heave, k 4500 N/m',
+                 ('large_heave', 'stiffness'): 'Table 3 / Fig. 13: large heave, zeta 0.45',
+                 ('bow_wave', 'damping'): 'Fig. 14: bow wave, k 4500 N/m',
+                 ('bow_wave', 'stiffness'): 'Table 4 / Fig. 15: bow wave, zeta 0.9'}[
+                     (case, kind)]
+        out += ['', f'**{title}**: RMS platform vertical acceleration (m/s^2), driven pontoons '
+                '(xN: N end-stop hits)', '']
+        if kind == 'damping':
+            out += [f'| damping (N s/m) | step | {amps} |', rule]
+            labels = [(f'{c:g}', f'{100 * (s - 1):+.0f} %') for c, s in zip(C_GRID,
+                                                                            DAMPING_STEPS)]
+        else:
+            table = TABLE3 if case == 'large_heave' else TABLE4
+            k0, c0 = table[0] if table is TABLE4 else (K_REF, C_OPT_PAPER)
+            out += [f'| stiffness (N/m) | damping printed / eq. (2) | {amps} |', rule]
+            labels = [(f'{k:g}', f'{c:g} / {c0 * math.sqrt(k / k0):.1f}') for k, c in table]
+        for i, (x, extra) in enumerate(labels):
+            cells = ' | '.join(f'{sweep[a][i]["rms_accel"]:.3f}'
+                               + (f' x{sweep[a][i]["end_stop_hits"]}'
+                                  if sweep[a][i]['end_stop_hits'] else '') for a in AMPLITUDES)
+            out.append(f'| {x} | {extra} | {cells} |')
+    out += ['', '**Table 2, free-floating reading** (scenario rescue_impact_large_heave: impact '
+            'on the water, free pontoons): RMS platform vertical acceleration (m/s^2)', '',
+            f'| damping (N s/m) | step | {amps} |', rule]
+    for i, (c, step) in enumerate(zip(C_GRID, DAMPING_STEPS)):
+        cells = ' | '.join(f'{free[a][i]["rms_accel"]:.3f}'
+                           + (f' x{free[a][i]["end_stop_hits"]}' if free[a][i]['end_stop_hits']
+                              else '') for a in AMPLITUDES)
+        out.append(f'| {c:g} | {100 * (step - 1):+.0f} % | {cells} |')
+    for kind, (hs, table, name) in TANK_WAVES.items():
+        with_s, without = tank[kind]
+        out += ['', f'**{name}** ({kind} waves; ours: JONSWAP stand-in)', '',
+                '| seakeeping element | with suspension: paper / ours | without: paper / ours '
+                '| criterion |', '|---|---|---|---|']
+        for key, (p_with, p_without) in table.items():
+            out.append(f'| {key} | {p_with:g} / {with_s[SUMMARY_KEYS[key]]:.3f} | '
+                       f'{p_without:g} / {without[SUMMARY_KEYS[key]]:.3f} | '
+                       f'{seakeeping.nordforsk_limit(key):g} |')
+    out += ['', '**Table 8** (bow waves; ours: variants articulated / arch_fixed, driven '
+            'pontoons): paper / ours', '',
+            '| amplitude (m) | RMS pitch with joint (deg) | without | heave amplitude with '
+            'joint (m) | without | RMS roll with / without (ours, deg) |',
+            '|---|---|---|---|---|---|']
+    for a in sorted(t8):
+        p = TABLE8[a]
+        art, fixed = t8[a]['articulated'], t8[a]['arch_fixed']
+        out.append(f'| {a:g} | {p[0]:g} / {art["rms_pitch_deg"]:.4f} | '
+                   f'{p[1]:g} / {fixed["rms_pitch_deg"]:.4f} | '
+                   f'{p[2]:g} / {art["heave_amplitude"]:.5f} | '
+                   f'{p[3]:g} / {fixed["heave_amplitude"]:.5f} | '
+                   f'{art["rms_roll_deg"]:.2f} / {fixed["rms_roll_deg"]:.2f} |')
+    return '\n'.join(out) + '\n'
 
 
 def _figures(out_dir, sweeps, tank, t8, t8_amplitudes):
