@@ -333,10 +333,10 @@ def run(out_dir, quick=False):
                                'argmin of RMS platform acceleration over the Table 2 grid '
                                f'{", ".join(f"{c:g}" for c in C_GRID)}'))
     within = {a: abs(optimum[a] - C_OPT_PAPER) <= step + 1.0 for a in AMPLITUDES}
-    goals.append(Goal('damping optimum within one grid step (73.5 N s/m) of 221 N s/m',
-                      all(within.values()),
-                      '; '.join(f'{a} m: {optimum[a]:g} N s/m' for a in AMPLITUDES)
-                      + ' (RMS falls monotonically with damping: see the frequency-ratio check)'))
+    goal_detail = ('driven pontoons (the paper\'s method): '
+                   + ', '.join(f'{a} m: {optimum[a]:g}' for a in AMPLITUDES)
+                   + ' N s/m (RMS falls monotonically with damping: see the frequency-ratio '
+                   'check)')
     for (case, kind), sweep in sweeps.items():
         grid = sweep_grid(case, kind)
         label = {'large_heave': 'large heave', 'bow_wave': 'bow wave'}[case]
@@ -393,6 +393,11 @@ def run(out_dir, quick=False):
                                'scenario rescue_impact_large_heave (input on the water); RMS '
                                + ', '.join(f'{v:.3g}' for v in values) + ' m/s^2, end-stop '
                                'hits ' + ', '.join(str(r['end_stop_hits']) for r in free[a])))
+    free_optimum = {a: C_GRID[_argmin([r['rms_accel'] for r in free[a]])] for a in AMPLITUDES}
+    goals.append(Goal('damping optimum within one grid step (73.5 N s/m) of 221 N s/m',
+                      all(within.values()), goal_detail + '; free-floating reading: '
+                      + ', '.join(f'{a} m: {free_optimum[a]:g}' for a in AMPLITUDES)
+                      + ' N s/m (end stops)'))
     free_half = {a: free_impact_run(a, settings, TABLE3[0][0], TABLE3[0][1]) for a in AMPLITUDES}
     for a in AMPLITUDES:
         rows.append(Comparison('section 4.1 text', f'large heave {a} m, k 2250 N/m, free '
@@ -538,9 +543,10 @@ def run(out_dir, quick=False):
     rows.append(Comparison('Table 8', 'bow wave (waves.impact_input, 135 deg, 0.8 Hz)',
                            'in-phase part of the input at the 4 attachment points', '-', None,
                            float(abs(np.mean(np.exp(-1j * np.array(lags))))), 'derived',
-                           '|mean exp(-i lag)|: the 2.44 m wave puts the diagonal corners half '
-                           'a wavelength apart, so the platform sees almost no heave input; the '
-                           'paper\'s 1.25 A heave needs an (unstated) in-phase input'))
+                           'abs(mean(exp(-i lag))): the 2.44 m wave puts the diagonal corners '
+                           'half a wavelength apart, so the platform sees almost no heave '
+                           'input; the paper\'s 1.25 A heave needs an (unstated) in-phase '
+                           'input'))
     roll_art = [t8[a]['articulated']['rms_roll_deg'] for a in t8_amplitudes]
     roll_fix = [t8[a]['arch_fixed']['rms_roll_deg'] for a in t8_amplitudes]
     rows.append(Comparison('Fig. 17(c)', f'bow wave {t8_amplitudes[-1]} m',
@@ -548,8 +554,10 @@ def run(out_dir, quick=False):
                            'predicted', 'paper: the joint reduces roll (ratio < 1); no numbers'))
     heave_red = [100 * (1 - t8[a]['articulated']['heave_amplitude']
                         / t8[a]['arch_fixed']['heave_amplitude']) for a in t8_amplitudes]
-    goals.append(Goal('Table 8: spherical joint reduces the platform heave (paper ~38 %)',
-                      all(h > 0 for h in heave_red),
+    goals.append(Goal('Table 8: the spherical joint cuts the platform heave by the paper\'s '
+                      '37-39 % (within 10 points)',
+                      all(abs(h - TABLE8_PERCENT[a][1]) <= 10.0
+                          for a, h in zip(t8_amplitudes, heave_red)),
                       ', '.join(f'{a} m: {h:.1f} %' for a, h in zip(t8_amplitudes, heave_red))))
 
     figures += _figures(out_dir, sweeps, tank, t8, t8_amplitudes)
