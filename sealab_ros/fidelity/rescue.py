@@ -357,7 +357,7 @@ def run(out_dir, quick=False):
                            'the seed keeps only the axis labels 1.90-2.15 of Fig. 13(a)'))
     rows.append(Comparison('Fig. 13(a) axis', 'large heave 0.1 m, Table 3 rows',
                            'highest RMS platform accel.', 'm/s^2', 2.15, max(fig13a),
-                           'predicted', 'axis top; the curve lies inside it'))
+                           'predicted', 'axis top (the paper\'s curve lies below it)'))
     # Direction of the trends the text states (no numbers): ratio of the grid's end points.
     for (case, kind), claim in ((('large_heave', 'damping'), 'both ends unfavourable (minimum '
                                  'at 221)'),
