@@ -322,9 +322,13 @@ class Integrator:
             over = s - m.sus_upper_limit
             under = s - m.sus_lower_limit
             if over.max(initial=-1.0) > 0.0 or under.min(initial=1.0) < 0.0:
-                f_s = f_s + np.where(over > 0.0, np.minimum(
-                    0.0, -m.sus_stop_k * over - m.sus_stop_c * sd), 0.0) + np.where(
-                    under < 0.0, np.maximum(0.0, -m.sus_stop_k * under - m.sus_stop_c * sd), 0.0)
+                # A suspension without limits has k_stop 0 and limits at +-inf: 0 * inf is a
+                # NaN that np.where discards.
+                with np.errstate(invalid='ignore'):
+                    f_s = f_s + np.where(over > 0.0, np.minimum(
+                        0.0, -m.sus_stop_k * over - m.sus_stop_c * sd), 0.0) + np.where(
+                        under < 0.0, np.maximum(0.0, -m.sus_stop_k * under - m.sus_stop_c * sd),
+                        0.0)
         if n_c:
             sc = e[2 * n_s:2 * n_s + n_c]
             scd = e[2 * n_s + n_c:]

@@ -169,10 +169,7 @@ def impact_run(case, amplitude, settings, stiffness=None, damping=None, variant=
         overrides.update(DRIVEN)
     model = build_model(VESSEL, variant=variant, overrides=overrides)
     t, u, ud = pontoon_drive(model, case, amplitude, settings, ARCH_STATIONS if arched else None)
-    # The arched layout mixes suspensions with end stops and hinge links without: the
-    # integrator's stop force is then 0 * inf for the links (discarded by its np.where).
-    with np.errstate(invalid='ignore'):
-        result = simulate(model, t, u, ud, output_every=settings.output_every)
+    result = simulate(model, t, u, ud, output_every=settings.output_every)
     return platform_response(model, result, settings.settle)
 
 
