@@ -500,7 +500,7 @@ def _plot_acceleration(out_dir, model, result, speed):
     for i, name in enumerate(SKID_CONTACTS):
         column = model.contact_names.index(name)
         axes[3].plot(result.t, result.contact_wet[:, column] + 1.5 * i, lw=0.6, label=name)
-    axes[3].set_ylabel('wet (1) / dry (0)')
+    axes[3].set_ylabel('wet 1 / dry 0 (rear + 1.5)')
     axes[3].set_xlabel('t (s)')
     axes[3].legend(fontsize=8)
     fig.tight_layout()
@@ -582,11 +582,15 @@ def run(out_dir, quick=False):
                            f'with S_i restored (eqs. (5), (6)) the roots move by '
                            f'{consistent_spread:.1f} 1/s: the printed form has no root locus '
                            'in the suspension parameters'))
+    lifted = all(skids_only_wet(build_model(VESSEL, speed=s)) for s in speeds)
     for name, (values, roots, unit, scale) in loci.items():
+        regime = '' if name != 'speed' else (', skids-only wet at every speed' if lifted else
+                                             ', NOT skids-only wet at every speed')
         rows.append(Comparison(section, f'{name} {values[0] / scale:g}..{values[-1] / scale:g}'
                                f' {unit}', 'largest Re lambda on the root locus', '1/s', None,
                                float(roots.real.max()), 'derived',
-                               'stable throughout' if roots.real.max() < 0 else 'UNSTABLE'))
+                               ('stable throughout' if roots.real.max() < 0 else 'UNSTABLE')
+                               + regime))
     figures.append(_plot_root_loci(out_dir, loci, printed_roots(spec, model.reference_speed),
                                    model_roots(model)))
 
