@@ -21,6 +21,7 @@ states is a model and three qualitative results. This module builds each of them
 Where the printed equations cannot give what the paper says of them, a ``check`` row shows the
 numbers (equation (7) as printed drops the suspension coupling, see :func:`paper_matrices`).
 """
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -226,7 +227,15 @@ def printed_roots(spec, speed):
     return scipy.linalg.eigvals(G, -H)
 
 
-def max_growth_rate(hydrofoil_x, speed):
+def with_hydrofoil_at(spec, hydrofoil_x):
+    """The vessel spec with the hydrofoil's aerodynamic centre moved to x = ``hydrofoil_x``."""
+    point = spec.points[HYDROFOIL_POINT]
+    points = dict(spec.points)
+    points[HYDROFOIL_POINT] = dataclasses.replace(point, at=(float(hydrofoil_x),) + point.at[1:])
+    return dataclasses.replace(spec, points=points)
+
+
+def max_growth_rate(hydrofoil_x, speed, spec=None):
     """Largest Re(lambda) (1/s) of the paper's assembly with the hydrofoil at ``hydrofoil_x``.
 
     The paper's linear model (skids permanently wet). The core model is not used for this
@@ -234,25 +243,24 @@ def max_growth_rate(hydrofoil_x, speed):
     cg its static equilibrium has the front skid out of the water (a nonlinear boundary that
     the linear model does not have).
     """
-    spec = load_vessel(VESSEL, overrides=suspension_overrides(hydrofoil_x=hydrofoil_x))
+    spec = with_hydrofoil_at(spec or load_vessel(VESSEL), hydrofoil_x)
     H, G, _ = paper_matrices(spec, speed)
     return float(roots_from_g_inverse_h(H, G).real.max())
 
 
-def paper_stiffness_determinant(hydrofoil_x, speed):
+def paper_stiffness_determinant(hydrofoil_x, speed, spec=None):
     """det G of the paper's assembly with the hydrofoil at ``hydrofoil_x``: zero at divergence.
 
     A root crossing zero (static divergence) makes ``G v = 0`` solvable (lambda = 0 in
     ``(lambda H + G) v = 0``), so the boundary is where det G changes sign. Normalised by its
     value with the hydrofoil at the file's position so that the scale is O(1).
     """
-    spec = load_vessel(VESSEL, overrides=suspension_overrides(hydrofoil_x=hydrofoil_x))
-    reference = load_vessel(VESSEL)
-    return (np.linalg.det(paper_matrices(spec, speed)[1])
-            / np.linalg.det(paper_matrices(reference, speed)[1]))
+    spec = spec or load_vessel(VESSEL)
+    return (np.linalg.det(paper_matrices(with_hydrofoil_at(spec, hydrofoil_x), speed)[1])
+            / np.linalg.det(paper_matrices(spec, speed)[1]))
 
 
-def divergence_position(speed, bracket=(-0.3, 3.0), criterion=max_growth_rate):
+def divergence_position(speed, bracket=(-0.3, 3.0), criterion=max_growth_rate, spec=None):
     """Hydrofoil x (m ahead of the hull's cg) where the linear craft diverges, by brentq.
 
     The hydrofoil carries most of the weight; ahead of a neutral point its lift-curve slope
@@ -261,10 +269,11 @@ def divergence_position(speed, bracket=(-0.3, 3.0), criterion=max_growth_rate):
     (det G = 0); they agree when the crossing is a real root (static divergence, not flutter).
     Returns None if the bracket holds no sign change.
     """
+    spec = spec or load_vessel(VESSEL)
     lo, hi = bracket
-    if criterion(lo, speed) * criterion(hi, speed) > 0:
+    if criterion(lo, speed, spec) * criterion(hi, speed, spec) > 0:
         return None
-    return scipy.optimize.brentq(criterion, lo, hi, args=(speed,), xtol=1e-9)
+    return scipy.optimize.brentq(criterion, lo, hi, args=(speed, spec), xtol=1e-9)
 
 
 # --------------------------------------------------------------------------- time domain
@@ -596,10 +605,10 @@ def run(out_dir, quick=False):
 
     # Stability boundary: hydrofoil position of divergence against speed.
     file_x = spec.points[HYDROFOIL_POINT].at[0] - spec.body(spec.cabin).cg[0]
-    boundary = np.array([divergence_position(s) or np.nan for s in BOUNDARY_SPEEDS])
+    boundary = np.array([divergence_position(s, spec=spec) or np.nan for s in BOUNDARY_SPEEDS])
     for speed in EIGEN_SPEEDS:
-        by_roots = divergence_position(speed)
-        by_det = divergence_position(speed, criterion=paper_stiffness_determinant)
+        by_roots = divergence_position(speed, spec=spec)
+        by_det = divergence_position(speed, criterion=paper_stiffness_determinant, spec=spec)
         rows.append(Comparison(section, f'U = {speed:g} m/s',
                                'hydrofoil x at divergence (ahead of cg)', 'm', None, by_roots,
                                'derived', f'det G = 0 gives {by_det:.6f} m (static '
