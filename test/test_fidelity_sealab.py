@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from sealab_ros.core.errors import InputError
+from sealab_ros.core import waves
 from sealab_ros.core.model import build_model
+from sealab_ros.core.simulate import simulate
 from sealab_ros.core.vessel_file import load_vessel
 from sealab_ros.fidelity import sealab
 
@@ -89,6 +91,44 @@ def test_root_loci_stay_stable_and_reject_unknown_parameters():
         sealab.root_locus('mass', [1.0])
     with pytest.raises(InputError):
         sealab.root_mismatch([1, 2], [1])
+
+
+def test_linear_dry_fraction_has_the_variance_of_a_linear_time_domain_run():
+    """sigma of the skids' relative motion from the RAO integral against the same linear
+    model in the time domain (contacts glued, no stops, hull strips out of reach), 120 s of
+    the scenario's sea at 25 m/s; the components are deterministic in amplitude, so the
+    difference is the spectral discretisation only."""
+    speed = 25.0
+    glued = {f'elements.{c}.lift_off': False for c in sealab.SKID_CONTACTS}
+    glued.update({f'elements.{n}.stroke_limits': None for n in sealab.SUSPENSIONS})
+    glued.update({f'elements.water_keel_{p}.draft': -5.0 for p in ('bow', 'mid', 'stern')})
+    model = build_model(sealab.VESSEL, speed=speed, overrides=glued)
+    components, _ = sealab.sea_components(speed, 120.0)
+    field = waves.synthesize(components, model.probe_xy[:, 0], model.probe_xy[:, 1], 120.0,
+                             5e-3, speed=speed)
+    result = simulate(model, field.t, field.elevation, field.elevation_rate)
+    assert result.solver == 'modal'
+    columns = [model.contact_names.index(c) for c in sealab.SKID_CONTACTS]
+    relative = result.q @ model.con_G[columns].T + result.inputs @ model.con_H[columns].T
+    settled = result.t > 20.0
+    fractions, sigma, immersion = sealab.linear_dry_fraction(speed)
+    np.testing.assert_allclose(relative[settled].std(axis=0), sigma, rtol=0.03)
+    np.testing.assert_allclose((relative[settled] > immersion).mean(axis=0), fractions,
+                               atol=0.03)
+    assert sealab.linear_dry_fraction(5.0)[0].max() < sealab.CONTACT_LOSS_THRESHOLD
+    # The linear estimate crosses the threshold in a jump: where the static trim lifts the
+    # last hull strip out of the water, the hull loses that stiffness and the skids' relative
+    # motion grows.
+    critical = sealab.linear_critical_speed()
+    below, above = (build_model(sealab.VESSEL, speed=critical + d) for d in (-0.01, 0.01))
+    assert below.con_active.sum() == above.con_active.sum() + 1
+    assert (sealab.linear_dry_fraction(critical - 0.01)[0].max() < sealab.CONTACT_LOSS_THRESHOLD
+            < sealab.linear_dry_fraction(critical + 0.01)[0].max())
+
+
+def test_sea_refuses_a_speed_beyond_its_encounter_grid():
+    with pytest.raises(InputError):
+        sealab.sea_components(500.0, 10.0)
 
 
 @pytest.fixture(scope='module')

@@ -30,8 +30,9 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 import scipy.optimize
+import scipy.stats
 
-from sealab_ros.core import waves
+from sealab_ros.core import linear_analysis, waves
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.model import build_model
 from sealab_ros.core.scenario import load_scenario
@@ -51,7 +52,11 @@ HYDROFOIL_POINT = 'hydrofoil_ac'
 # force is zero) for more than this fraction of the run after the start-up ramp.
 CONTACT_LOSS_THRESHOLD = 0.05
 INTERNAL_DT = 1e-3              # s, the step the plant node uses
-WAVE_GRID_DT = 0.05             # s, encounter-frequency grid of the sea (Nyquist 10 Hz)
+# Waves shorter than the skid (2.0 m x 0.4 m planing skid, vessel file) are averaged out over
+# its wetted length, which a point probe does not do: the sea is cut at that wavelength,
+# omega_max = sqrt(2 pi g / L_skid) = 5.55 rad/s, in the runs and in the linear estimate alike.
+SKID_LENGTH = 2.0               # m
+WAVE_GRID_DT = 0.01             # s, encounter grid: Nyquist pi / dt above omega_e(omega_max)
 SETTLE_TIME = 5.0               # s after the ramp before statistics are taken
 
 # Root-locus ranges: stiffness around the file's 50 kN/m, damping over the sea-hook damper's
@@ -260,7 +265,7 @@ def paper_stiffness_determinant(hydrofoil_x, speed, spec=None):
             / np.linalg.det(paper_matrices(spec, speed)[1]))
 
 
-def divergence_position(speed, bracket=(-0.3, 3.0), criterion=max_growth_rate, spec=None):
+def divergence_position(speed, bracket=(-0.3, 5.0), criterion=max_growth_rate, spec=None):
     """Hydrofoil x (m ahead of the hull's cg) where the linear craft diverges, by brentq.
 
     The hydrofoil carries most of the weight; ahead of a neutral point its lift-curve slope
@@ -283,6 +288,33 @@ def sea_spec(seed=None):
     return dict(scenario.sea), int(scenario.seed if seed is None else seed), scenario.ramp_time
 
 
+def shortest_wave_omega(gravity=waves.G):
+    """Wave frequency (rad/s) of a deep-water wave as long as the skid, sqrt(2 pi g / L)."""
+    return math.sqrt(2.0 * math.pi * gravity / SKID_LENGTH)
+
+
+def sea_components(speed, duration, seed=None):
+    """Seeded components of the scenario's sea, cut at :func:`shortest_wave_omega`.
+
+    ``waves.random_sea`` on the encounter grid of ``speed`` (0 for an earth-frame record);
+    same seed, same phases. Returns (components, wind sea).
+    """
+    spec, seed, _ = sea_spec(seed)
+    sea = waves.jonswap_from_wind(waves.knots_to_mps(spec['wind_speed_kn']), spec.get('fetch'))
+    omega_max = shortest_wave_omega()
+    heading = math.radians(spec.get('heading_deg', 180.0))
+    nyquist = math.pi / WAVE_GRID_DT
+    if abs(waves.encounter_frequency(omega_max, speed, heading)) > nyquist:
+        raise InputError(_source(), 'speed', speed,
+                         f'must keep the encounter frequency of the shortest wave below the '
+                         f'grid Nyquist {nyquist:.0f} rad/s')
+
+    def spectrum(omega):
+        return np.where(np.asarray(omega) <= omega_max, sea.spectrum(omega), 0.0)
+    return waves.random_sea(spectrum, seed, duration, WAVE_GRID_DT, speed=speed,
+                            heading=heading), sea
+
+
 def constant_speed_run(speed, duration, seed=None, dt=INTERNAL_DT):
     """One run at a constant forward speed in the scenario's sea; returns (model, result, t0).
 
@@ -291,14 +323,13 @@ def constant_speed_run(speed, duration, seed=None, dt=INTERNAL_DT):
     speed = float(speed)
     if not (math.isfinite(speed) and speed > 0.0):
         raise InputError(_source(), 'speed', speed, 'must be a finite number > 0 (m/s)')
-    spec, seed, ramp_time = sea_spec(seed)
+    ramp_time = sea_spec()[2]
     model = build_model(VESSEL, speed=speed)
-    components = waves.random_sea_from_spec(
-        dict(spec, seed=seed, duration=duration, dt=WAVE_GRID_DT, speed=speed),
-        source=_source())
-    t = np.arange(0.0, duration, dt)
-    field = waves.evaluate(components, t, model.probe_xy[:, 0], model.probe_xy[:, 1],
-                           speed=speed)
+    components, _ = sea_components(speed, duration, seed)
+    # Constant speed: the components sit on the FFT grid of the run, synthesis is exact.
+    field = waves.synthesize(components, model.probe_xy[:, 0], model.probe_xy[:, 1], duration,
+                             dt, speed=speed)
+    t = field.t
     ramp = np.clip(t / ramp_time, 0.0, 1.0)[:, None]
     result = simulate(model, t, field.elevation * ramp, field.elevation_rate * ramp,
                       output_every=10)
@@ -369,6 +400,50 @@ def pitch_peak_speed(sweep):
     return float(peak), float(np.polyval([a, b, c], peak))
 
 
+def relative_motion_rao(model, wave_omega):
+    """Complex RAO (len(wave_omega), n_skids) of each skid's rise out of the water, per metre
+    of wave amplitude, in the scenario's head seas: ``s = G_c q + H_c u`` (the contact's
+    stroke, skid heave minus sea elevation at its probe), dofs from
+    :func:`sealab_ros.core.linear_analysis.regular_wave_rao`."""
+    wave_omega = np.asarray(wave_omega, float)
+    rao, _ = linear_analysis.regular_wave_rao(model, wave_omega, heading=math.pi,
+                                              gravity=model.gravity)
+    k = wave_omega ** 2 / model.gravity
+    # Head seas: the probe at x sees exp(i k x) (regular_wave_rao's phase at heading pi).
+    inputs = np.zeros((len(wave_omega), model.n_inputs), complex)
+    inputs[:, :model.n_probes] = np.exp(1j * np.outer(k, model.probe_xy[:, 0]))
+    columns = [model.contact_names.index(c) for c in SKID_CONTACTS]
+    G, H = model.con_G[columns], model.con_H[columns]
+    return rao @ G.T + inputs @ H.T
+
+
+def linear_dry_fraction(speed, n_omega=1500):
+    """Linear (Gaussian) estimate of each skid's dry fraction at a constant speed.
+
+    The linear model (every wet contact kept wet) in the scenario's sea gives the relative
+    motion ``s`` of each skid as a zero-mean Gaussian process of variance
+    ``sigma^2 = integral |RAO_s(w)|^2 S(w) dw`` (linear spectral analysis, e.g. Price & Bishop
+    1974, or Faltinsen 1990 eq. (3.37)); the skid is out of the water when ``s`` exceeds its
+    static immersion ``d``, so the fraction of time dry is ``P(s > d) = Q(d / sigma)`` (the
+    Gaussian tail, ``scipy.stats.norm.sf``). Returns (fractions, sigmas, immersions).
+    """
+    spec, _, _ = sea_spec()
+    sea = waves.jonswap_from_wind(waves.knots_to_mps(spec['wind_speed_kn']), spec.get('fetch'))
+    model = build_model(VESSEL, speed=speed)
+    # Below 0.2 rad/s the 10 kn sea holds no energy (S < 1e-30 m^2 s).
+    omega = np.linspace(0.2, shortest_wave_omega(model.gravity), n_omega)
+    rao = relative_motion_rao(model, omega)
+    sigma = np.sqrt(np.trapezoid(np.abs(rao) ** 2 * sea.spectrum(omega)[:, None], omega, axis=0))
+    immersion = model.con_immersion[[model.contact_names.index(c) for c in SKID_CONTACTS]]
+    return scipy.stats.norm.sf(immersion / sigma), sigma, immersion
+
+
+def linear_critical_speed(bracket=(1.0, 30.0), threshold=CONTACT_LOSS_THRESHOLD):
+    """Speed where the linear estimate of the larger dry fraction crosses ``threshold``."""
+    return scipy.optimize.brentq(lambda u: linear_dry_fraction(u)[0].max() - threshold,
+                                 *bracket, xtol=1e-4)
+
+
 def acceleration_profile(t, start_speed, final_speed, acceleration, hold_time):
     """Forward speed (m/s) of the acceleration run: constant ``acceleration`` then held."""
     return np.minimum(start_speed + acceleration * np.maximum(t - hold_time, 0.0), final_speed)
@@ -384,11 +459,9 @@ def acceleration_run(duration, start_speed=10.0, final_speed=50.0, acceleration=
     speed) and evaluated at the hull's track ``X0(t) = integral U dt``, so the encounter
     frequency follows the speed too.
     """
-    spec, seed, ramp_time = sea_spec(seed)
+    ramp_time = sea_spec()[2]
     model = build_model(VESSEL, speed=start_speed)
-    components = waves.random_sea_from_spec(
-        dict(spec, seed=seed, duration=wave_record, dt=WAVE_GRID_DT, speed=0.0),
-        source=_source())
+    components, _ = sea_components(0.0, wave_record, seed)
     t = np.arange(0.0, duration, dt)
     speed = acceleration_profile(t, start_speed, final_speed, acceleration, hold_time)
     track = scipy.integrate.cumulative_trapezoid(speed, t, initial=0.0)
@@ -455,7 +528,7 @@ def _plot_boundary(out_dir, speeds, boundary, file_x):
     ax.set_xlabel('forward speed (m/s)')
     ax.set_ylabel('hydrofoil x ahead of the cg (m)')
     ax.set_title('Stability boundary of the three-wing linear model')
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc='upper right')
     fig.tight_layout()
     path = Path(out_dir) / 'sealab_stability_boundary.png'
     fig.savefig(path, dpi=110)
@@ -477,7 +550,8 @@ def _plot_sweep(out_dir, sweeps, critical, peak):
     for label, speed in critical.items():
         if speed is not None:
             ax.axvline(speed, color='r', ls='--')
-            ax.annotate(f'{speed:.2f} m/s', (speed, 0.5), rotation=90, fontsize=8)
+            ax.annotate(f'{label}: {speed:.2f} m/s', (speed, 0.45 + 0.15 * len(ax.texts)),
+                        rotation=90, fontsize=7)
     bx.axvline(peak[0], color='k', ls='--', lw=0.8)
     ax.set_ylabel('fraction of time out of the water')
     ax.set_title('Skid contact loss in the 10 kn JONSWAP sea (constant-speed runs)')
@@ -551,9 +625,8 @@ def run(out_dir, quick=False):
                       f'{", ".join(f"{s:g}" for s in EIGEN_SPEEDS)} m/s (skids-only wet: '
                       f'{all(w for _, w, _ in mismatches)})'))
 
-    from sealab_ros.core.linear_analysis import modes
     model = build_model(VESSEL)
-    for mode in modes(model):
+    for mode in linear_analysis.modes(model):
         kind = 'pair' if abs(mode.eigenvalue.imag) > 1e-9 else 'real root'
         case = f'U = {model.reference_speed:g} m/s, {kind}, {mode.dominant_dof}'
         rows.append(Comparison(section, case, 'natural frequency |lambda|/2 pi', 'Hz', None,
@@ -640,7 +713,20 @@ def run(out_dir, quick=False):
     goals.append(Goal('critical speed found by the sweep', found,
                       ', '.join(f'{k}: {v if v is None else round(v, 3)} m/s'
                                 for k, v in critical.items())))
+    linear_speed = linear_critical_speed()
+    below_jump, above_jump = (float(linear_dry_fraction(linear_speed + d)[0].max())
+                              for d in (-0.01, 0.01))
+    rows.append(Comparison('section 4, intermittent contact', '10 kn JONSWAP, linear model',
+                           'critical speed, Gaussian estimate Q(d / sigma) = '
+                           f'{CONTACT_LOSS_THRESHOLD:g}', 'm/s', None, linear_speed, 'derived',
+                           f'time domain {first}: {critical[first] or math.nan:.2f} m/s. A '
+                           f'jump, {below_jump:.4f} -> {above_jump:.4f}: there the static trim '
+                           'lifts the last hull strip out of the water'))
     cruise = min(sweep, key=lambda s: abs(s['speed'] - spec.speed))
+    linear_cruise = float(linear_dry_fraction(cruise['speed'])[0].max())
+    rows.append(Comparison('section 4, intermittent contact', f'U = {cruise["speed"]:g} m/s',
+                           'skid dry fraction, linear Gaussian estimate', '-', None,
+                           linear_cruise, 'derived', f'time domain {cruise["loss"]:.3f}'))
     rows.append(Comparison('section 4, intermittent contact',
                            f'U = {cruise["speed"]:g} m/s ({first})', 'skid dry fraction '
                            '(front, rear larger)', '-', None, cruise['loss'], 'derived',
