@@ -370,10 +370,15 @@ def speed_sweep(speeds, duration, seed=None):
 
 
 def critical_speed(sweep, duration, seed=None, threshold=CONTACT_LOSS_THRESHOLD, xtol=0.05):
-    """Lowest speed where the contact-loss fraction crosses ``threshold``, by brentq.
+    """Lowest speed where the skids start to lose contact, by brentq.
 
-    The sweep brackets the first crossing; brentq then runs the simulation itself (same seed,
-    same duration) inside that bracket. Returns None if the sweep never crosses.
+    Definition: at a constant speed U, in the scenario's sea (seed, ``duration``), a skid is out
+    of the water at an instant when its immersion is <= 0 (no contact force); the run's
+    contact-loss fraction is the larger of the two skids' fractions of time out of the water
+    after the ramp and settling time (:func:`contact_loss_fraction`); the critical speed is the
+    U where that fraction crosses ``threshold`` (5 %). The sweep brackets the first crossing;
+    brentq then runs the simulation itself (same seed, same duration) inside that bracket.
+    Returns None if the sweep never crosses (or is above it from its first speed).
     """
     loss = np.array([s['loss'] for s in sweep]) - threshold
     above = np.nonzero(loss > 0.0)[0]
@@ -422,10 +427,12 @@ def linear_dry_fraction(speed, n_omega=1500):
 
     The linear model (every wet contact kept wet) in the scenario's sea gives the relative
     motion ``s`` of each skid as a zero-mean Gaussian process of variance
-    ``sigma^2 = integral |RAO_s(w)|^2 S(w) dw`` (linear spectral analysis, e.g. Price & Bishop
-    1974, or Faltinsen 1990 eq. (3.37)); the skid is out of the water when ``s`` exceeds its
-    static immersion ``d``, so the fraction of time dry is ``P(s > d) = Q(d / sigma)`` (the
-    Gaussian tail, ``scipy.stats.norm.sf``). Returns (fractions, sigmas, immersions).
+    ``sigma^2 = integral |RAO_s(w)|^2 S(w) dw`` (superposition of the linear responses to
+    the sea's components, St. Denis & Pierson 1953), integrated up to
+    :func:`shortest_wave_omega` as the runs are; the skid is out of the water when ``s``
+    exceeds its static immersion ``d``, so the fraction of time dry is ``P(s > d) =
+    Q(d / sigma)`` (Gaussian tail, ``scipy.stats.norm.sf``). Returns (fractions, sigmas,
+    immersions).
     """
     spec, _, _ = sea_spec()
     sea = waves.jonswap_from_wind(waves.knots_to_mps(spec['wind_speed_kn']), spec.get('fetch'))
@@ -777,15 +784,20 @@ def run(out_dir, quick=False):
 
 
 def _notes(quick, elapsed):
+    spec = sea_spec()[0]
+    sea = waves.jonswap_from_wind(waves.knots_to_mps(spec['wind_speed_kn']), spec.get('fetch'))
     return (f"""
 The paper gives the model (equations (1)-(7)) and qualitative statements, but no parameter,
 eigenvalue or critical speed, so every row is `derived` (our number, the paper has none) or a
 `check` of the paper's own equations. Parameters: `config/vessels/sealab_three_wing.yaml`
 (design estimates documented in the file), sea: `config/scenarios/sealab_cruise.yaml` (10 kn
-wind; with no fetch in the paper the sea is fully developed, Hs 0.59 m, Tp 3.9 s).
+wind; with no fetch in the paper the sea is fully developed, so `jonswap_from_wind` gives the
+Pierson-Moskowitz limit, gamma {sea.gamma:g}, Hs {sea.hs:.2f} m, Tp {sea.tp:.2f} s).
 
 - Linear model: `paper_matrices` assembles H and G of equation (7) from the file's numbers
   (foils quasi-steady, Theodorsen C(k) = 1); the roots are `-1/eig(G^-1 H)`.
+- Sea cut at waves as long as the skid ({SKID_LENGTH:g} m, omega <= {shortest_wave_omega():.2f}
+  rad/s) in the runs and in the linear estimate alike; exact FFT synthesis at constant speed.
 - Contact loss: a skid is out of the water when its immersion is <= 0; a speed loses contact
   when either skid is out for more than {CONTACT_LOSS_THRESHOLD:.0%} of the run after the
   {SETTLE_TIME:g} s settling time following the start-up ramp.
