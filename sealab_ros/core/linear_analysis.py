@@ -1,7 +1,8 @@
 """Linear analysis of a vessel model about static equilibrium.
 
 - :func:`modes`: eigenvalues of the state matrix, with natural frequencies and damping ratios
-  (the SEALAB paper's eigen-analysis of G^-1 H is the same spectrum written for H x' + G x = F).
+  (the SEALAB paper's eigen-analysis of G^-1 H, for H x' + G x = F, gives the reciprocals:
+  an eigenvalue mu of G^-1 H is a root lambda = -1/mu; see sealab_ros/fidelity/sealab.py).
 - :func:`frequency_response`: complex response of every dof to each input at given frequencies,
   H(w) = (K - w^2 M + i w C)^-1 (E_u + i w E_v).
 - :func:`regular_wave_rao`: response amplitude operators in regular waves of given heading at
