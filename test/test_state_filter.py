@@ -42,10 +42,11 @@ def setup(scenario_name, sea=None, duration=DURATION, **filter_args):
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
     dt = sc.control_every * sc.internal_dt
-    sigma, w0 = sf.disturbance_from_record(model, u, ud, sc.internal_dt)
+    sea = sf.sea_model_from_record(model, u, ud, sc.internal_dt)
     mounts = sc.imus or model.mount_names
-    filt = sf.StateFilter(model, dt, sigma, w0, mounts=mounts, imu=sc.imu_preset,
-                          stroke_noise_std=sc.stroke_noise_std, **filter_args)
+    filter_args.setdefault('wave_damping_ratio', sea.damping_ratio)
+    filt = sf.StateFilter(model, dt, sea.force_std, sea.frequency, mounts=mounts,
+                          imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, **filter_args)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std,
                                 stroke_range=(filt.stroke_low, filt.stroke_high))

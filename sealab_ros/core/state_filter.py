@@ -69,6 +69,7 @@ covariance then grows as the process noise says. No rclpy here.
 """
 import dataclasses
 import math
+import typing
 
 import numpy as np
 import scipy.linalg
@@ -95,18 +96,22 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
-#: Initial std of the displacements (m, rad) and rates: the plant starts at rest.
-INITIAL_Q_STD = 0.01
-INITIAL_V_STD = 0.05
 #: Least random-walk density of a bias state (units/sqrt(s)), so no bias is ever taken as known
 #: for good (an 'ideal' IMU has none).
 BIAS_WALK_FLOOR = 1e-7
-#: Default unmodelled reading errors (see the module docstring). Chosen on the rescue catamaran
-#: in a moderate bow sea with the mems_16g preset (0.005, 0.01, 0.02 m/s^2 tried: 0.01 gave the
-#: NEES nearest its dimension); the gyro's from the anti-alias residual on roll rates.
-DEFAULT_ACCEL_MODEL_STD = 0.01     # m/s^2
-DEFAULT_GYRO_MODEL_STD = 0.002     # rad/s
+#: Default reading errors beyond the IMU model's own (white noise over its bandwidth and
+#: quantisation, in R; scale factor and misalignment, in the state; the anti-alias filter, in
+#: H): none. Raise them for a real IMU whose errors the model does not describe.
+DEFAULT_ACCEL_MODEL_STD = 0.0     # m/s^2
+DEFAULT_GYRO_MODEL_STD = 0.0      # rad/s
+#: Bounds of the fitted resonator damping ratio (sea_model_from_record) and the Welch window
+#: (s) of the record's spectrum: 20 s resolve 0.05 rad/s, a zeta of ~0.02 at 1.5 rad/s.
+ZETA_MIN = 0.02
+ZETA_MAX = 1.0
+SPECTRUM_WINDOW = 20.0
 AXES = ('x', 'y', 'z')
+#: Order of the anti-alias filter's moment expansion in the IMU rows (antialias_moments).
+ANTIALIAS_ORDER = 2
 #: Sanity bound of an estimate: a displacement (cabin heave, any heave dof, any stroke) or its
 #: std beyond ABSURD_RANGE_FACTOR times the vessel's full stroke range (upper - lower stroke
 #: limit: 0.3 m on the rescue catamaran, so 30 m) is no estimate but a diverged filter. A
@@ -130,6 +135,29 @@ def group_delay_s(imu):
     from scipy import signal
     w, gd = signal.group_delay(signal.sos2tf(imu.antialias_sos), w=[1e-3], fs=imu.input_rate_hz)
     return float(gd[0]) / imu.input_rate_hz
+
+
+def antialias_moments(imu, order=ANTIALIAS_ORDER):
+    """Coefficients ``a_m`` (s^m) of an ImuModel's anti-alias filter as ``sum_m a_m s^m``.
+
+    The low-frequency expansion of the discrete filter ``H(z) = sum_k h_k z^-k`` at
+    ``z = exp(s T)`` is ``sum_m s^m sum_k h_k (-k T)^m / m!``: its impulse response's moments
+    (``a_0`` the DC gain 1, ``-a_1`` the group delay). A reading then is
+    ``sum_m a_m f^(m)(t)`` of the true signal ``f``. Order 2 leaves an error of order
+    ``(w tau)^3`` (w the motion's frequency, tau the group delay). ``[1.]`` without a filter.
+    """
+    if imu.antialias_sos is None:
+        return np.ones(1)
+    from scipy import signal
+    fs = imu.input_rate_hz
+    # Long enough for the impulse response to have decayed to round-off.
+    length = int(max(4096, 40 * fs / imu.antialias_hz))
+    impulse = np.zeros(length)
+    impulse[0] = 1.0
+    h = signal.sosfilt(imu.antialias_sos, impulse)
+    lag = -np.arange(length) / fs
+    return np.array([float(np.sum(h * lag ** m)) / math.factorial(m)
+                     for m in range(order + 1)])
 
 
 def bias_walk_density(spec):
@@ -217,6 +245,8 @@ class StateFilter:
                                           low_inclusive=False)
         self._unit_force_std, self._eta_per_force = self._resonator_gain()
         self.delay = group_delay_s(imu) if compensate_delay else 0.0
+        self.antialias = antialias_moments(imu) if compensate_delay else np.ones(1)
+        self._motion_cache = None
         self._build_channels()
         self._c_nominal = model.sus_c.copy()
         self.damping = self._c_nominal.copy()
@@ -245,7 +275,16 @@ class StateFilter:
                     self.gyro_channels.append((mount, axis))
         self.n_accel_bias = len(self.accel_channels)
         self.n_gyro_bias = len(self.gyro_channels)
-        self.dim_x = 6 * n + self.n_accel_bias + self.n_gyro_bias
+        # Scale-factor and misalignment entries T[a, j] = ((I + diag(s)) (I + M) - I)[a, j]
+        # of each IMU, for every used axis a and every axis j of the same mount that sees
+        # motion (an axis without motion adds nothing to another's reading).
+        self.accel_sensor_terms = [(mount, a, j) for mount, a in self.accel_channels
+                                   for other, j in self.accel_channels if other == mount]
+        self.gyro_sensor_terms = [(mount, a, j) for mount, a in self.gyro_channels
+                                  for other, j in self.gyro_channels if other == mount]
+        n_bias = self.n_accel_bias + self.n_gyro_bias
+        self.dim_x = (6 * n + n_bias + len(self.accel_sensor_terms)
+                      + len(self.gyro_sensor_terms))
         self.n_strokes = m.n_suspensions
         self.dim_z = self.n_accel_bias + self.n_gyro_bias + self.n_strokes
         self.slice_q = slice(0, n)
@@ -255,12 +294,27 @@ class StateFilter:
         self.slice_eta = slice(4 * n, 5 * n)
         self.slice_e = slice(5 * n, 6 * n)
         self.slice_accel_bias = slice(6 * n, 6 * n + self.n_accel_bias)
-        self.slice_gyro_bias = slice(6 * n + self.n_accel_bias, self.dim_x)
+        self.slice_gyro_bias = slice(6 * n + self.n_accel_bias, 6 * n + n_bias)
+        self.slice_accel_sensor = slice(6 * n + n_bias,
+                                        6 * n + n_bias + len(self.accel_sensor_terms))
+        self.slice_gyro_sensor = slice(self.slice_accel_sensor.stop, self.dim_x)
+        # Index arrays of the sensor-error terms: reading row, source row, state column.
+        accel_row = {ch: k for k, ch in enumerate(self.accel_channels)}
+        gyro_row = {ch: self.n_accel_bias + k for k, ch in enumerate(self.gyro_channels)}
+        self._term_row = np.array(
+            [accel_row[(mt, a)] for mt, a, _ in self.accel_sensor_terms]
+            + [gyro_row[(mt, a)] for mt, a, _ in self.gyro_sensor_terms], int)
+        self._term_source = np.array(
+            [accel_row[(mt, j)] for mt, _, j in self.accel_sensor_terms]
+            + [gyro_row[(mt, j)] for mt, _, j in self.gyro_sensor_terms], int)
+        self._term_col = np.arange(self.slice_accel_sensor.start, self.dim_x)
         names = ([f'q:{d}' for d in m.dof_labels] + [f'v:{d}' for d in m.dof_labels]
                  + [f'xi:{d}' for d in m.dof_labels] + [f'd:{d}' for d in m.dof_labels]
                  + [f'eta:{d}' for d in m.dof_labels] + [f'e:{d}' for d in m.dof_labels]
                  + [f'b_acc:{mt}.{AXES[a]}' for mt, a in self.accel_channels]
-                 + [f'b_gyro:{mt}.{AXES[a]}' for mt, a in self.gyro_channels])
+                 + [f'b_gyro:{mt}.{AXES[a]}' for mt, a in self.gyro_channels]
+                 + [f'T_acc:{mt}.{AXES[a]}{AXES[j]}' for mt, a, j in self.accel_sensor_terms]
+                 + [f'T_gyro:{mt}.{AXES[a]}{AXES[j]}' for mt, a, j in self.gyro_sensor_terms])
         self.state_names = tuple(names)
         self.measurement_names = tuple(
             [f'f:{mt}.{AXES[a]}' for mt, a in self.accel_channels]
@@ -294,6 +348,19 @@ class StateFilter:
             math.sqrt(gyro.turn_on_bias_std ** 2 + gyro.bias[a] ** 2
                       + gyro.bias_instability_std ** 2)
             for _, a in self.gyro_channels])
+        # Sensor-error terms: scale factor on the diagonal, misalignment off it (the draws'
+        # std plus the preset's fixed value; (1 + s) M ~ M to first order).
+        self.accel_term_std = np.array([self._term_std(accel, a, j)
+                                        for _, a, j in self.accel_sensor_terms])
+        self.gyro_term_std = np.array([self._term_std(gyro, a, j)
+                                       for _, a, j in self.gyro_sensor_terms])
+
+    @staticmethod
+    def _term_std(spec, a, j):
+        """Prior std of T[a, j] = ((I + diag(s)) (I + M) - I)[a, j] of a SensorSpec."""
+        if a == j:
+            return math.hypot(spec.scale_factor_std, spec.scale_factor[a])
+        return math.hypot(spec.misalignment_std, spec.misalignment[a][j])
 
     # -- matrices ----------------------------------------------------------------------------
 
@@ -373,41 +440,82 @@ class StateFilter:
         return cached
 
     def measurement_matrix(self):
-        """(H (dim_z x dim_x), D (dim_z x n)) at the damping in force.
+        """(H (dim_z x dim_x), D (dim_z x n)) at the damping in force, sensor-error terms at 0.
 
         A reading is ``H x`` (the damping set by :meth:`set_damping` is in the accelerations
-        of ``H`` and, through the delay term, in the rates); ``D`` maps a generalised force
-        outside the state (none is fused: for the record) into the readings.
+        of ``H`` and, through the anti-alias terms, in the rates). Each IMU row is the
+        undelayed reading row ``r`` passed through the anti-alias filter's moment expansion
+        ``r (a0 I + a1 A + a2 A^2)`` (:func:`antialias_moments`). The scale-factor and
+        misalignment columns depend on the state and are filled per step
+        (:meth:`linearised_measurement`). ``D`` maps a generalised force outside the state
+        (none is fused: for the record) into the readings.
         """
         m, n = self.model, self.n
         A, _, _, _ = self.continuous_matrices()
         accel_of_x = A[self.slice_v, :]            # q'' as a row map of x
-        jerk_of_x = accel_of_x @ A                 # its rate (noise-free part: d is smooth)
         H = np.zeros((self.dim_z, self.dim_x))
         D = np.zeros((self.dim_z, n))
         g = self.gravity
+        # sum_m a_m A^m: the reading's filter as a polynomial in d/dt of the model's state.
+        delay_map = np.zeros((self.dim_x, self.dim_x))
+        power = np.eye(self.dim_x)
+        for a_m in self.antialias:
+            delay_map += a_m * power
+            power = power @ A
         row = 0
         for k, (mount, axis) in enumerate(self.accel_channels):
             kin = m.mounts[mount]
             kin_row = (kin.surge_q, kin.sway_q, kin.vertical_q)[axis]
             tilt = (-g * kin.pitch_q, g * kin.roll_q, np.zeros(n))[axis]
-            h = kin_row @ (accel_of_x - self.delay * jerk_of_x)
-            h[self.slice_q] += tilt
-            h[self.slice_v] -= self.delay * tilt
-            h[self.slice_accel_bias.start + k] = 1.0
-            H[row] = h
+            r = kin_row @ accel_of_x
+            r[self.slice_q] += tilt
+            H[row] = r @ delay_map
+            H[row, self.slice_accel_bias.start + k] = 1.0
             D[row] = kin_row @ m.M_inv
             row += 1
         for k, (mount, axis) in enumerate(self.gyro_channels):
             kin = m.mounts[mount]
             rate_row = (kin.roll_q, kin.pitch_q)[axis]
-            H[row] = -self.delay * (rate_row @ accel_of_x)
-            H[row, self.slice_v] += rate_row
+            r = np.zeros(self.dim_x)
+            r[self.slice_v] = rate_row
+            H[row] = r @ delay_map
             H[row, self.slice_gyro_bias.start + k] = 1.0
-            D[row] = -self.delay * (rate_row @ m.M_inv)
+            D[row] = self.antialias[1] * (rate_row @ m.M_inv) if len(self.antialias) > 1 \
+                else 0.0
             row += 1
         H[row:, self.slice_q] = m.sus_G
         return H, D
+
+    def motion_rows(self, H):
+        """The IMU rows of H without bias and sensor-error columns: the motion they read."""
+        rows = H[:self.n_accel_bias + self.n_gyro_bias].copy()
+        rows[:, self.slice_accel_bias.start:] = 0.0
+        return rows
+
+    def linearised_measurement(self, x):
+        """(H, z_offset) of the readings linearised at x (an EKF step for the sensor errors).
+
+        With the scale-factor and misalignment entries ``T`` the IMU row ``a`` reads
+        ``h_a(x) = r_a x + sum_j T_aj r_j x + b_a`` (bilinear). Its Jacobian at ``x`` has
+        ``r_j x`` in the ``T_aj`` column and ``r_a + sum_j T_aj r_j`` on the motion states;
+        ``h(x) = J x - sum_j T_aj r_j x``, so the innovation ``z - h(x)`` is
+        ``(z + z_offset) - J x`` with ``z_offset = sum_j T_aj r_j x`` (Gelb 1974, sec. 6.1).
+        """
+        H_base, _ = self._measurement()
+        motion = self._motion_cache
+        if motion is None or motion[0] is not H_base:
+            motion = self._motion_cache = (H_base, self.motion_rows(H_base))
+        rows = motion[1]
+        H = H_base.copy()
+        if not len(self._term_col):
+            return H, np.zeros(self.dim_z)
+        read = rows @ x
+        terms = x[self._term_col]
+        H[self._term_row, self._term_col] = read[self._term_source]
+        np.add.at(H, self._term_row, terms[:, None] * rows[self._term_source])
+        offset = np.zeros(self.dim_z)
+        np.add.at(offset, self._term_row, terms * read[self._term_source])
+        return H, offset
 
     def _measurement(self):
         """measurement_matrix() at the damping in force, cached per damping."""
@@ -437,8 +545,40 @@ class StateFilter:
 
     # -- filter ------------------------------------------------------------------------------
 
+    def stationary_covariance(self):
+        """Covariance of ``[q, q', xi, d, eta, e]`` in the sea the filter is built for.
+
+        The process model's dynamic part is stable (damped vessel modes, resonators, drift),
+        so ``x' = A x + G w`` has a stationary covariance, the solution of the Lyapunov
+        equation ``A X + X A^T + G G^T = 0`` (Gelb 1974, sec. 4.4). It is what the filter
+        knows of the motion before any reading: the start-up prior.
+        """
+        A, G, _, _ = self.continuous_matrices()
+        dyn = slice(0, 6 * self.n)
+        X = scipy.linalg.solve_continuous_lyapunov(A[dyn, dyn], -G[dyn] @ G[dyn].T)
+        return 0.5 * (X + X.T)
+
+    def prior_covariance(self):
+        """Start-up covariance: the stationary motion (:meth:`stationary_covariance`), the
+        datasheet spread of the biases and of the sensor-error terms, and their correlation:
+        a level IMU reads ``T_az g`` on axis ``a`` as bias, so ``cov(b_a, T_az) = g var(T_az)``.
+        """
+        P = np.zeros((self.dim_x, self.dim_x))
+        P[:6 * self.n, :6 * self.n] = self.stationary_covariance()
+        bias = np.concatenate([self.accel_bias_std, self.gyro_bias_std])
+        biases = slice(self.slice_accel_bias.start, self.slice_gyro_bias.stop)
+        P[biases, biases] = np.diag(bias ** 2)
+        terms = np.concatenate([self.accel_term_std, self.gyro_term_std]) ** 2
+        P[self._term_col, self._term_col] = terms
+        for k, (mount, a, j) in enumerate(self.accel_sensor_terms):
+            if j == 2:
+                row = self.slice_accel_bias.start + self.accel_channels.index((mount, a))
+                col = self.slice_accel_sensor.start + k
+                P[row, col] = P[col, row] = self.gravity * terms[k]
+        return P
+
     def reset(self):
-        """Start again at rest at equilibrium with the prior covariance."""
+        """Start again at the mean state (at rest, equilibrium) with the prior covariance."""
         kf = KalmanFilter(dim_x=self.dim_x, dim_z=self.dim_z)
         F, Q, _ = self.transition(self.dt)
         kf.F, kf.Q = F.copy(), Q.copy()
@@ -446,14 +586,7 @@ class StateFilter:
         kf.H = self._H.copy()
         kf.R = self.R.copy()
         kf.x = np.zeros((self.dim_x, 1))
-        _, _, _, sigma = self.continuous_matrices()
-        w0 = self.wave_frequency
-        p0 = np.concatenate([np.full(self.n, INITIAL_Q_STD ** 2),
-                             np.full(self.n, INITIAL_V_STD ** 2),
-                             (sigma / w0) ** 2, sigma ** 2,
-                             (sigma * self._eta_per_force) ** 2, (DRIFT_FRACTION * sigma) ** 2,
-                             self.accel_bias_std ** 2, self.gyro_bias_std ** 2])
-        kf.P = np.diag(p0)
+        kf.P = self.prior_covariance()
         self.kf = kf
         self.t = None
         self.steps = 0
@@ -518,7 +651,10 @@ class StateFilter:
             self.kf.predict(F=F, Q=Q)
         z, used = self.measurement_vector(imu, strokes)
         self._H, self._D = self._measurement()
-        H = self._H if used.all() else self._H * used[:, None]
+        H, offset = self.linearised_measurement(self.kf.x[:, 0])
+        z = np.where(used, z + offset, 0.0)
+        if not used.all():
+            H = H * used[:, None]
         self.kf.update(z[:, None], R=self.R, H=H)
         y = self.kf.y[used, 0]
         S = self.kf.S[np.ix_(used, used)]
@@ -627,6 +763,51 @@ def disturbance_from_record(model, u, ud, dt):
     return sigma, w0
 
 
+class SeaModel(typing.NamedTuple):
+    """The filter's sea-force model fitted to a sea record (:func:`sea_model_from_record`)."""
+
+    force_std: np.ndarray      # (n,) stationary std of the generalised sea force per dof
+    frequency: float           # w0 of the resonator (rad/s)
+    damping_ratio: float       # its zeta
+    bandwidth: float           # half-power bandwidth of the record's spectrum (rad/s)
+
+
+def sea_model_from_record(model, u, ud, dt):
+    """Fit the filter's sea-force resonator to the scenario's sea (a record of its inputs).
+
+    The generalised sea force ``E_u u + E_v u'`` of the record gives per dof its std
+    ``sigma_d`` and, summed over the dofs, a Welch spectrum. A resonator ``s / (s^2 + 2 zeta
+    w0 s + w0^2)`` peaks at ``w0`` with half-power bandwidth ``2 zeta w0``; ``w0`` is the
+    spectrum's peak and ``zeta = (w_high - w_low) / (2 w0)`` of its half-power band (the
+    half-power bandwidth of a resonance, e.g. Chopra, *Dynamics of Structures*, sec. 3.2.5):
+    a regular sea gets a narrow resonator, a wind sea a broader one. ``zeta`` is kept in
+    [ZETA_MIN, ZETA_MAX]: the lower bound is what the Welch window resolves.
+    """
+    from scipy import signal
+    force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
+    sigma, _ = disturbance_from_record(model, u, ud, dt)
+    fs = 1.0 / dt
+    nperseg = min(len(force), int(2 ** round(math.log2(SPECTRUM_WINDOW * fs))))
+    f, psd = signal.welch(force - force.mean(axis=0), fs=fs, nperseg=nperseg, axis=0)
+    w, total = 2.0 * math.pi * f, psd.sum(axis=1)
+    peak = int(np.argmax(total[1:])) + 1
+    half = total >= 0.5 * total[peak]
+    low = peak
+    while low > 0 and half[low - 1]:
+        low -= 1
+    high = peak
+    while high < len(w) - 1 and half[high + 1]:
+        high += 1
+    # Interpolated half-power crossings (a bin each side at most).
+    def crossing(i, j):
+        return w[i] + (0.5 * total[peak] - total[i]) * (w[j] - w[i]) / (total[j] - total[i])
+    w_low = crossing(low - 1, low) if low > 0 else w[0]
+    w_high = crossing(high, high + 1) if high < len(w) - 1 else w[-1]
+    w0 = float(w[peak])
+    zeta = float(np.clip((w_high - w_low) / (2.0 * w0), ZETA_MIN, ZETA_MAX))
+    return SeaModel(sigma, w0, zeta, float(w_high - w_low))
+
+
 def potentiometer(stroke, noise_std, stroke_range, rng):
     """Linear potentiometer: stroke + white noise of ``noise_std``, clipped to its range."""
     s = np.asarray(stroke, float)
@@ -725,6 +906,14 @@ class SensorEmulator:
                                 self.rng)
         return readings, strokes
 
+    def sensor_error_truth(self, sf):
+        """The true scale-factor and misalignment terms T[a, j] in StateFilter sf's order."""
+        accel = [self.imus[m]._accel.transform[a, j] - float(a == j)
+                 for m, a, j in sf.accel_sensor_terms]
+        gyro = [self.imus[m]._gyro.transform[a, j] - float(a == j)
+                for m, a, j in sf.gyro_sensor_terms]
+        return np.array(accel + gyro)
+
     def bias_truth(self, n):
         """(n, n_accel_bias + n_gyro_bias) bias truth in a StateFilter's channel order."""
         return {m: imu_bias_history(imu, self.model.gravity, n) for m, imu in self.imus.items()}
@@ -785,7 +974,8 @@ def run_filter_offline(sf, result, sensors, drop=None):
         [bias[m][0][:, a] for m, a in sf.accel_channels]
         + [bias[m][1][:, a] for m, a in sf.gyro_channels]).reshape(len(result.t), -1)
     checked = np.r_[0:2 * n, sf.slice_accel_bias.start:sf.dim_x]
-    truth = np.column_stack([result.q, result.v, bias_truth])
+    terms = np.broadcast_to(sensors.sensor_error_truth(sf), (len(result.t), len(sf._term_col)))
+    truth = np.column_stack([result.q, result.v, bias_truth, terms])
     N = len(result.t)
     x = np.empty((N, sf.dim_x))
     nees = np.empty(N)
