@@ -66,22 +66,30 @@ def consistency_run(vessel):
 
 
 def figures(vessel):
+    """NEES and NIS averaged over every step after SETTLE, against the two-sided 95 % bounds
+    for the number of independent samples in each series (its integrated autocorrelation
+    time: sf.independent_samples), and the heave errors."""
     model, result, out = consistency_run(vessel)
-    nees, dim_x, nis, dim_z, samples = out.averages(SETTLE, STRIDE)
-    cabin = model.dof_index(model.spec.cabin + '.heave')
     sel = result.t >= SETTLE
+    nees, nis = out.nees[sel], out.nis[sel]
+    dim_x, dim_z = len(out.checked), float(out.nis_dim[sel].mean())
+    n_nees, n_nis = sf.independent_samples(nees), sf.independent_samples(nis)
+    cabin = model.dof_index(model.spec.cabin + '.heave')
     heave_err = out.rms_error(cabin, SETTLE)
     rate_err = out.rms_error(model.n + cabin, SETTLE)
     heave_rms = float(np.sqrt(np.mean(result.q[sel, cabin] ** 2)))
     rate_rms = float(np.sqrt(np.mean(result.v[sel, cabin] ** 2)))
-    nees_bounds = sf.chi2_bounds(dim_x, samples)
-    nis_bounds = sf.chi2_bounds(dim_z, samples)
-    print(f'\n{vessel} ({result.solver}): NEES {nees:.2f} in {np.round(nees_bounds, 2)} '
-          f'(dim {dim_x}), NIS {nis:.2f} in {np.round(nis_bounds, 2)} (dim {dim_z:.1f}), '
-          f'N {samples}; cabin heave rms error {heave_err * 1e3:.2f} mm of {heave_rms * 1e3:.1f} '
-          f'mm, heave rate {rate_err * 1e3:.2f} mm/s of {rate_rms * 1e3:.1f} mm/s')
-    return dict(nees=nees, nis=nis, nees_bounds=nees_bounds, nis_bounds=nis_bounds,
-                heave_err=heave_err, heave_rms=heave_rms, rate_err=rate_err, rate_rms=rate_rms)
+    nees_bounds = sf.chi2_bounds(dim_x, n_nees)
+    nis_bounds = sf.chi2_bounds(dim_z, n_nis)
+    print(f'\n{vessel} ({result.solver}, {DURATION - SETTLE:g} s): NEES {nees.mean():.2f} in '
+          f'{np.round(nees_bounds, 2)} (dim {dim_x}, {n_nees} independent of {len(nees)}), '
+          f'NIS {nis.mean():.2f} in {np.round(nis_bounds, 2)} (dim {dim_z:.1f}, {n_nis} '
+          f'independent); cabin heave rms error {heave_err * 1e3:.2f} mm of '
+          f'{heave_rms * 1e3:.1f} mm, heave rate {rate_err * 1e3:.2f} mm/s of '
+          f'{rate_rms * 1e3:.1f} mm/s')
+    return dict(nees=float(nees.mean()), nis=float(nis.mean()), nees_bounds=nees_bounds,
+                nis_bounds=nis_bounds, heave_err=heave_err, heave_rms=heave_rms,
+                rate_err=rate_err, rate_rms=rate_rms)
 
 
 def test_process_and_measurement_model_are_the_vessel_model():
@@ -135,21 +143,151 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
     assert f['rate_err'] < 0.05 * f['rate_rms']
 
 
-# Measured (seeded, deterministic): every one of these is outside its 95 % bound, so they
-# are strict xfails: they document the gap and fail loudly if the filter starts to meet it.
-NEES_NIS_STATUS = {
-    'fridsma_cabin': 'NEES 19.3 above [13.0, 15.1] (over-confident); NIS 7.6 inside',
-    'rescue_catamaran': 'NEES 9.8 and NIS 2.6 below their bounds (conservative)',
-    'sealab_three_wing': 'NEES 95, NIS 74: the skids leave the water (not linear)',
+# Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
+# they document the gap and fail loudly if the filter starts to meet it.
+NEES_STATUS = {
+    'rescue_catamaran': 'NEES 35.3 above [16.8, 23.5] (14 independent samples, dim 20): the '
+                        'scale-factor states T_acc (mean e^2/P 14 over 6) are over-confident',
+    'sealab_three_wing': 'NEES 5533: the skids leave the water; the linear filter cannot follow '
+                         'and the sensor-error states absorb the contact forces',
+}
+NIS_STATUS = {
+    'fridsma_cabin': 'NIS 5.69 below [7.90, 8.10] (6282 independent): the hull and cabin '
+                     'accelerometer innovations are smaller than S (sea-force process noise)',
+    'rescue_catamaran': 'NIS 4.52 below [6.92, 7.08]: the pontoon accelerometers read y^2/S '
+                        '0.1 (the resonator sea force changes more per step than the sea does)',
+    'sealab_three_wing': 'NIS 10.7 above [6.88, 7.13]: contacts lifting off (not linear)',
 }
 
 
 @pytest.mark.parametrize('vessel', sorted(CASES))
-def test_nees_and_nis_within_95_percent_bounds(vessel, request):
-    request.applymarker(pytest.mark.xfail(strict=True, reason=NEES_NIS_STATUS[vessel]))
+def test_nees_within_95_percent_bounds(vessel, request):
+    if vessel in NEES_STATUS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=NEES_STATUS[vessel]))
     f = figures(vessel)
     assert f['nees_bounds'][0] <= f['nees'] <= f['nees_bounds'][1]
+
+
+@pytest.mark.parametrize('vessel', sorted(CASES))
+def test_nis_within_95_percent_bounds(vessel, request):
+    if vessel in NIS_STATUS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=NIS_STATUS[vessel]))
+    f = figures(vessel)
     assert f['nis_bounds'][0] <= f['nis'] <= f['nis_bounds'][1]
+
+
+def test_sea_model_is_fitted_to_the_scenario_spectrum():
+    """A regular sea gets a narrow resonator, a JONSWAP sea a broader one; the stationary
+    prior solves the process model's Lyapunov equation."""
+    fits = {}
+    for vessel, (scenario, sea) in CASES.items():
+        sc = load_scenario(scenario)
+        sc = dataclasses.replace(sc, duration=40.0, **({'sea': {**sc.sea, **sea}} if sea else {}))
+        model = sc.model()
+        _, u, ud, _ = sea_record(sc, model)
+        fits[vessel] = sf.sea_model_from_record(model, u, ud, sc.internal_dt)
+    print('\n' + ', '.join(f'{v}: w0 {f.frequency:.2f} rad/s, zeta {f.damping_ratio:.3f}'
+                           for v, f in fits.items()))
+    assert fits['fridsma_cabin'].damping_ratio < 0.05           # regular: one line
+    assert fits['rescue_catamaran'].damping_ratio > 0.1           # JONSWAP: a band
+    sc = load_scenario('default')
+    model = sc.model()
+    filt = sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, initial='stationary')
+    A, G, _, _ = filt.continuous_matrices()
+    dyn = slice(0, filt.n_motion)
+    X = filt.kf.P[dyn, dyn]
+    residual = A[dyn, dyn] @ X + X @ A[dyn, dyn].T + G[dyn] @ G[dyn].T
+    assert np.abs(residual).max() < 1e-8 * np.abs(G[dyn] @ G[dyn].T).max()
+    with pytest.raises(InputError, match='initial'):
+        sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, initial='somewhere')
+
+
+def test_sensor_error_states_are_the_imu_model_terms():
+    """The scale-factor / misalignment states: their truth is the ImuModel's own transform,
+    and the linearised rows read T f (the EKF form)."""
+    sc, model, result, filt, sensors = setup('fridsma_regular_head', duration=2.0)
+    truth = sensors.sensor_error_truth(filt)
+    assert truth.shape == (len(filt._term_col),)
+    x = np.zeros(filt.dim_x)
+    x[:model.n] = 0.01
+    x[filt._term_col] = truth
+    H, offset = filt.linearised_measurement(x)
+    H0, _ = filt.measurement_matrix()
+    rows = filt.motion_rows(H0)
+    read = rows @ x
+    expected = read.copy()
+    np.add.at(expected, filt._term_row, truth * read[filt._term_source])
+    np.testing.assert_allclose((H @ x - offset)[:len(read)], expected, rtol=1e-12, atol=1e-15)
+
+
+# -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
+
+def _ukf_run(vessel, duration, kind):
+    from sealab_ros.core import state_ukf
+    import time
+    scenario, sea = CASES[vessel]
+    sc = load_scenario(scenario)
+    sc = dataclasses.replace(sc, duration=duration,
+                             **({'sea': {**sc.sea, **sea}} if sea else {}))
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    dt = sc.control_every * sc.internal_dt
+    mounts = sc.imus or model.mount_names
+    filt, chosen, fraction = state_ukf.make_state_filter(
+        model, dt, u, ud, sc.internal_dt, kind=kind, mounts=mounts, imu=sc.imu_preset,
+        stroke_noise_std=sc.stroke_noise_std)
+    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                stroke_noise_std=sc.stroke_noise_std,
+                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    start = time.perf_counter()
+    out = sf.run_filter_offline(filt, result, sensors)
+    per_step = (time.perf_counter() - start) / len(result.t)
+    return model, result, out, chosen, fraction, per_step
+
+
+def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
+    from sealab_ros.core import state_ukf
+    # The choice: the design sea's linear response has the skids dry (sealab at cruise).
+    for vessel, expected in (('fridsma_cabin', 'kf'), ('sealab_three_wing', 'ukf')):
+        scenario, sea = CASES[vessel]
+        sc = load_scenario(scenario)
+        sc = dataclasses.replace(sc, duration=20.0,
+                                 **({'sea': {**sc.sea, **sea}} if sea else {}))
+        model = sc.model()
+        _, u, ud, _ = sea_record(sc, model)
+        fraction = state_ukf.lift_off_fraction(model, u, ud, sc.internal_dt)
+        chosen = 'ukf' if fraction > state_ukf.LIFT_OFF_FRACTION else 'kf'
+        print(f'\n{vessel}: lift-off fraction {fraction:.3f} -> {chosen}')
+        assert chosen == expected
+    # On the rescue catamaran (contacts wet) the UKF is the linear filter's equal, and dearer.
+    model, result, out, _, _, ukf_cost = _ukf_run('rescue_catamaran', 8.0, 'ukf')
+    _, _, kf_out, _, _, kf_cost = _ukf_run('rescue_catamaran', 8.0, 'kf')
+    cabin = model.dof_index('platform.heave')
+    err, kf_err = out.rms_error(cabin, 3.0), kf_out.rms_error(cabin, 3.0)
+    rms = float(np.std(result.q[result.t >= 3.0, cabin]))
+    print(f'rescue, 8 s: UKF ({out.filter.dim_x} states) heave rms error {err * 1e3:.1f} mm, '
+          f'KF ({kf_out.filter.dim_x}) {kf_err * 1e3:.1f} mm of {rms * 1e3:.1f} mm; '
+          f'{ukf_cost * 1e6:.0f} us/step vs {kf_cost * 1e6:.0f} us/step (with the offline '
+          f'NEES bookkeeping)')
+    assert np.all(np.isfinite(out.x))
+    assert err < 0.5 * rms
+    assert ukf_cost > kf_cost
+
+
+@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise diverges (heave '
+                   'error 75 mm of 7 mm rms in 20 s, NEES ~1e7): the sea-elevation resonator '
+                   'predicts the skid contact rate poorly (0.24 m/s of 0.96 m/s per 5 ms step '
+                   'with the true state) and its process noise does not cover it')
+def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
+    model, result, out, chosen, _, per_step = _ukf_run('sealab_three_wing', 6.0, 'auto')
+    assert chosen == 'ukf'
+    cabin = model.dof_index(model.spec.cabin + '.heave')
+    err = out.rms_error(cabin, 3.0)
+    rms = float(np.std(result.q[result.t >= 3.0, cabin]))
+    print(f'\nsealab UKF: heave rms error {err * 1e3:.1f} mm of {rms * 1e3:.1f} mm, '
+          f'{per_step * 1e6:.0f} us/step')
+    assert err < 0.3 * rms
 
 
 def test_stroke_rate_in_bow_seas_sees_the_roll_lever_arm():

@@ -96,6 +96,12 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
+#: Start-up priors: 'rest' (the plant starts at rest at equilibrium, as a run from t = 0 does:
+#: displacements to INITIAL_Q_STD, rates to INITIAL_V_STD) or 'stationary' (anywhere in the
+#: sea: the process model's stationary covariance, for a filter started mid-run).
+INITIAL_PRIORS = ('rest', 'stationary')
+INITIAL_Q_STD = 0.01
+INITIAL_V_STD = 0.05
 #: Least random-walk density of a bias state (units/sqrt(s)), so no bias is ever taken as known
 #: for good (an 'ideal' IMU has none).
 BIAS_WALK_FLOOR = 1e-7
@@ -188,7 +194,7 @@ class StateFilter:
                  stroke_noise_std=0.001, stroke_range=None,
                  wave_damping_ratio=DEFAULT_WAVE_DAMPING_RATIO,
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
-                 compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO):
+                 compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest'):
         self.model = model
         n = model.n
         self.n = n
@@ -241,6 +247,9 @@ class StateFilter:
         self.gyro_model_std = require_range(_SOURCE, 'gyro_model_std', gyro_model_std,
                                             low=0.0, unit='rad/s')
         self.imu = imu
+        if initial not in INITIAL_PRIORS:
+            raise InputError(_SOURCE, 'initial', initial, f'must be one of {INITIAL_PRIORS}')
+        self.initial = initial
         self.colour_ratio = require_range(_SOURCE, 'colour_ratio', colour_ratio, low=0.0,
                                           low_inclusive=False)
         self._unit_force_std, self._eta_per_force = self._resonator_gain()
@@ -287,6 +296,7 @@ class StateFilter:
                       + len(self.gyro_sensor_terms))
         self.n_strokes = m.n_suspensions
         self.dim_z = self.n_accel_bias + self.n_gyro_bias + self.n_strokes
+        self.n_motion = 6 * n     # the states with dynamics (the rest are sensor errors)
         self.slice_q = slice(0, n)
         self.slice_v = slice(n, 2 * n)
         self.slice_d_int = slice(2 * n, 3 * n)
@@ -531,13 +541,13 @@ class StateFilter:
     def damping_force(self, x=None):
         """``Q_c = -G^T diag(c - c_nom) G q'`` at state x (default the estimate): the force of the
         damping away from nominal (for :meth:`acceleration`; the filter has it in ``C(c)``)."""
-        x = self.kf.x[:, 0] if x is None else x
+        x = self.state_vector if x is None else x
         m = self.model
         return -m.sus_G.T @ ((self.damping - self._c_nominal) * (m.sus_G @ x[self.slice_v]))
 
     def acceleration(self, x=None):
         """q'' of the filter's model at state x (default the estimate)."""
-        x = self.kf.x[:, 0] if x is None else x
+        x = self.state_vector if x is None else x
         m = self.model
         q, v = x[self.slice_q], x[self.slice_v]
         force = x[self.slice_d] + x[self.slice_e] + self.damping_force(x)
@@ -554,17 +564,25 @@ class StateFilter:
         knows of the motion before any reading: the start-up prior.
         """
         A, G, _, _ = self.continuous_matrices()
-        dyn = slice(0, 6 * self.n)
+        dyn = slice(0, self.n_motion)
         X = scipy.linalg.solve_continuous_lyapunov(A[dyn, dyn], -G[dyn] @ G[dyn].T)
         return 0.5 * (X + X.T)
 
     def prior_covariance(self):
-        """Start-up covariance: the stationary motion (:meth:`stationary_covariance`), the
+        """Start-up covariance: the motion at rest or stationary (``initial``), the
         datasheet spread of the biases and of the sensor-error terms, and their correlation:
         a level IMU reads ``T_az g`` on axis ``a`` as bias, so ``cov(b_a, T_az) = g var(T_az)``.
         """
         P = np.zeros((self.dim_x, self.dim_x))
-        P[:6 * self.n, :6 * self.n] = self.stationary_covariance()
+        stationary = self.stationary_covariance()
+        if self.initial == 'rest':
+            # At rest at equilibrium: the displacements and rates to INITIAL_Q_STD and
+            # INITIAL_V_STD, the sea and drift states with their stationary spread.
+            stationary[:2 * self.n, :] = stationary[:, :2 * self.n] = 0.0
+            idx = np.arange(2 * self.n)
+            stationary[idx, idx] = np.r_[np.full(self.n, INITIAL_Q_STD ** 2),
+                                         np.full(self.n, INITIAL_V_STD ** 2)]
+        P[:self.n_motion, :self.n_motion] = stationary
         bias = np.concatenate([self.accel_bias_std, self.gyro_bias_std])
         biases = slice(self.slice_accel_bias.start, self.slice_gyro_bias.stop)
         P[biases, biases] = np.diag(bias ** 2)
@@ -651,7 +669,7 @@ class StateFilter:
             self.kf.predict(F=F, Q=Q)
         z, used = self.measurement_vector(imu, strokes)
         self._H, self._D = self._measurement()
-        H, offset = self.linearised_measurement(self.kf.x[:, 0])
+        H, offset = self.linearised_measurement(self.state_vector)
         z = np.where(used, z + offset, 0.0)
         if not used.all():
             H = H * used[:, None]
@@ -681,7 +699,7 @@ class StateFilter:
         stroke, or its std, beyond :attr:`absurd_displacement`; a rotation dof or its std beyond
         ABSURD_ANGLE. A filter with a fault must be reset (its estimate is not to be used).
         """
-        x, P = self.kf.x[:, 0], self.kf.P
+        x, P = self.state_vector, self.kf.P
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             bad = [name for name, ok in zip(self.state_names, np.isfinite(x)
                                             & np.all(np.isfinite(P), axis=1)) if not ok]
@@ -719,8 +737,13 @@ class StateFilter:
     # -- results -----------------------------------------------------------------------------
 
     @property
+    def state_vector(self):
+        """The estimate as a 1-D view (filterpy's KalmanFilter keeps a column)."""
+        return self.kf.x[:, 0]
+
+    @property
     def x(self):
-        return self.kf.x[:, 0].copy()
+        return self.state_vector.copy()
 
     @property
     def P(self):
@@ -728,11 +751,11 @@ class StateFilter:
 
     @property
     def strokes(self):
-        return self.model.sus_G @ self.kf.x[self.slice_q, 0]
+        return self.model.sus_G @ self.state_vector[self.slice_q]
 
     @property
     def stroke_rates(self):
-        return self.model.sus_G @ self.kf.x[self.slice_v, 0]
+        return self.model.sus_G @ self.state_vector[self.slice_v]
 
     @property
     def stroke_variances(self):
@@ -772,6 +795,35 @@ class SeaModel(typing.NamedTuple):
     bandwidth: float           # half-power bandwidth of the record's spectrum (rad/s)
 
 
+def resonance_fit(record, dt, with_bandwidth=False):
+    """(w0, zeta) of a resonator fitted to a record (N, k): the peak of its summed Welch
+    spectrum and the half-power band ``zeta = (w_high - w_low) / (2 w0)`` around it (the
+    half-power bandwidth of a resonance, e.g. Chopra, *Dynamics of Structures*, sec. 3.2.5),
+    zeta kept in [ZETA_MIN, ZETA_MAX]."""
+    from scipy import signal
+    record = np.asarray(record, float).reshape(len(record), -1)
+    fs = 1.0 / dt
+    nperseg = min(len(record), int(2 ** round(math.log2(SPECTRUM_WINDOW * fs))))
+    f, psd = signal.welch(record - record.mean(axis=0), fs=fs, nperseg=nperseg, axis=0)
+    w, total = 2.0 * math.pi * f, psd.sum(axis=1)
+    peak = int(np.argmax(total[1:])) + 1
+    half = total >= 0.5 * total[peak]
+    low = peak
+    while low > 0 and half[low - 1]:
+        low -= 1
+    high = peak
+    while high < len(w) - 1 and half[high + 1]:
+        high += 1
+
+    def crossing(i, j):   # the half-power level between bins i and j, linearly
+        return w[i] + (0.5 * total[peak] - total[i]) * (w[j] - w[i]) / (total[j] - total[i])
+    w_low = crossing(low - 1, low) if low > 0 else w[0]
+    w_high = crossing(high, high + 1) if high < len(w) - 1 else w[-1]
+    w0 = float(w[peak])
+    zeta = float(np.clip((w_high - w_low) / (2.0 * w0), ZETA_MIN, ZETA_MAX))
+    return (w0, zeta, float(w_high - w_low)) if with_bandwidth else (w0, zeta)
+
+
 def sea_model_from_record(model, u, ud, dt):
     """Fit the filter's sea-force resonator to the scenario's sea (a record of its inputs).
 
@@ -783,29 +835,10 @@ def sea_model_from_record(model, u, ud, dt):
     a regular sea gets a narrow resonator, a wind sea a broader one. ``zeta`` is kept in
     [ZETA_MIN, ZETA_MAX]: the lower bound is what the Welch window resolves.
     """
-    from scipy import signal
     force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
     sigma, _ = disturbance_from_record(model, u, ud, dt)
-    fs = 1.0 / dt
-    nperseg = min(len(force), int(2 ** round(math.log2(SPECTRUM_WINDOW * fs))))
-    f, psd = signal.welch(force - force.mean(axis=0), fs=fs, nperseg=nperseg, axis=0)
-    w, total = 2.0 * math.pi * f, psd.sum(axis=1)
-    peak = int(np.argmax(total[1:])) + 1
-    half = total >= 0.5 * total[peak]
-    low = peak
-    while low > 0 and half[low - 1]:
-        low -= 1
-    high = peak
-    while high < len(w) - 1 and half[high + 1]:
-        high += 1
-    # Interpolated half-power crossings (a bin each side at most).
-    def crossing(i, j):
-        return w[i] + (0.5 * total[peak] - total[i]) * (w[j] - w[i]) / (total[j] - total[i])
-    w_low = crossing(low - 1, low) if low > 0 else w[0]
-    w_high = crossing(high, high + 1) if high < len(w) - 1 else w[-1]
-    w0 = float(w[peak])
-    zeta = float(np.clip((w_high - w_low) / (2.0 * w0), ZETA_MIN, ZETA_MAX))
-    return SeaModel(sigma, w0, zeta, float(w_high - w_low))
+    w0, zeta, bandwidth = resonance_fit(force, dt, with_bandwidth=True)
+    return SeaModel(sigma, w0, zeta, bandwidth)
 
 
 def potentiometer(stroke, noise_std, stroke_range, rng):
@@ -931,6 +964,23 @@ def chi2_bounds(dim, n_samples, level=0.95):
     dof = n_samples * dim
     return (stats.chi2.ppf(alpha / 2, dof) / n_samples,
             stats.chi2.ppf(1 - alpha / 2, dof) / n_samples)
+
+
+def independent_samples(series):
+    """Effective number of independent samples of a stationary series, ``N / tau`` with the
+    integrated autocorrelation time ``tau = 1 + 2 sum_k rho_k`` summed while ``rho_k > 0``
+    (the initial positive sequence; Geyer 1992, Statist. Sci. 7(4))."""
+    x = np.asarray(series, float) - np.mean(series)
+    n = len(x)
+    spectrum = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    if acf[0] <= 0.0:
+        return n
+    rho = acf / acf[0]
+    negative = np.flatnonzero(rho[1:] <= 0.0)
+    stop = negative[0] + 1 if negative.size else n
+    tau = 1.0 + 2.0 * float(np.sum(rho[1:stop]))
+    return max(1, int(n / max(tau, 1.0)))
 
 
 @dataclasses.dataclass

@@ -2,9 +2,10 @@
 
     ros2 run sealab_ros state_estimator --ros-args -p scenario:=default [-p filter:=heave]
 
-Two filters (parameter ``filter``), both ``filterpy.kalman.KalmanFilter``:
+Three filters (parameter ``filter``):
 
-* ``state`` (default): :class:`sealab_ros.core.state_filter.StateFilter`, every dof of the
+* ``state`` (default): :class:`sealab_ros.core.state_filter.StateFilter`
+  (``filterpy.kalman.KalmanFilter``), every dof of the
   vessel model (cabin heave, roll/pitch, the unsprung bodies), their rates, the sea force and
   the IMU biases, with the vessel model itself as process model and the roll/pitch lever arms
   in every stroke row (model, equations and sources in that module's docstring). Inputs: every
@@ -15,6 +16,13 @@ Two filters (parameter ``filter``), both ``filterpy.kalman.KalmanFilter``:
   process and measurement model from the next step on, in ``F``, ``Q`` and ``H``). The sea
   model (``sea_force_std``, ``wave_frequency``) is the scenario's design sea: its spectrum
   realised over the run (``disturbance_from_record``).
+* ``ukf``: :class:`sealab_ros.core.state_ukf.UnscentedStateFilter`
+  (``filterpy.kalman.UnscentedKalmanFilter``): the same inputs and outputs, with the core
+  model's nonlinear right-hand side (contacts that lift off, end stops, the commanded damping)
+  and the sea elevation at each probe as process model; for craft whose skids leave the water
+  (the diagnostic ``lift_off_fraction`` is the share of the design sea's linear response with
+  a contact dry). About 5 ms per step on one core for sealab_three_wing (39 states): it does
+  not keep up with a 200 Hz control rate on the CI machine.
 * ``heave``: the older :class:`sealab_ros.core.heave_filter.HeaveFilter`, state
   ``[z_c, v_c, z_u, v_u]`` from two IMUs' vertical specific force and one stroke (no roll
   lever arm: in bow seas its stroke rate is poor), for comparison.
@@ -67,6 +75,7 @@ import numpy as np
 
 from sealab_ros.core import heave_filter
 from sealab_ros.core import state_filter
+from sealab_ros.core import state_ukf
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
@@ -88,7 +97,7 @@ ACCEL_NOISE_FLOOR = 0.1
 #: Variance reported for what the filter does not estimate (m^2, rad^2, (m/s)^2, (rad/s)^2).
 UNOBSERVED_VARIANCE = 1e6
 COVARIANCE_Z = 14  # [2, 2] of a row-major 6 x 6
-FILTERS = ('state', 'heave')
+FILTERS = ('state', 'ukf', 'heave')
 COUNTERS = STANDARD_COUNTERS + tuple(c for c in heave_filter.COUNTERS
                                      if c not in STANDARD_COUNTERS)
 
@@ -169,12 +178,13 @@ class StateEstimator(Node):
         else:
             mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
             _, u, ud, _ = sea_record(scenario, model)
-            sigma, w0 = state_filter.disturbance_from_record(model, u, ud,
-                                                             scenario.internal_dt)
-            self.filter = state_filter.StateFilter(
-                model, self.period, sigma, w0, mounts=mounts, imu=scenario.imu_preset,
-                stroke_noise_std=p['stroke_noise_std'], accel_model_std=p['accel_model_std'],
-                gyro_model_std=p['gyro_model_std'])
+            self.filter, _, lift_off = state_ukf.make_state_filter(
+                model, self.period, u, ud, scenario.internal_dt,
+                kind='ukf' if self.kind == 'ukf' else 'kf', mounts=mounts,
+                imu=scenario.imu_preset, stroke_noise_std=p['stroke_noise_std'],
+                accel_model_std=p['accel_model_std'], gyro_model_std=p['gyro_model_std'])
+            sigma, w0 = self.filter.sea_force_std, self.filter.wave_frequency
+            self.diagnostics.set_value('lift_off_fraction', round(lift_off, 4))
             imu_inputs = {m: m for m in mounts}
             self.cabin_kin = model.point_kinematics(cabin, model.spec.body(cabin).cg)
             for key in ('accel_model_std', 'gyro_model_std'):

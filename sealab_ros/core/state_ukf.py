@@ -1,0 +1,345 @@
+"""Unscented Kalman filter of a vessel's state, for vessels whose contacts leave the water.
+
+Where the skids of a craft lift off (sealab_three_wing at cruise), the generalised contact force
+is not linear in the state: a wet contact pushes with ``k i - c i'`` on its immersion ``i``, a
+dry one not at all, and the immersion depends on the sea elevation at the contact, not only on
+the generalised sea force the linear :class:`~sealab_ros.core.state_filter.StateFilter` keeps.
+This filter's process model is the core model's own right-hand side::
+
+    M q'' = E_u u + E_v u' - K q - C q' + Q_nl(q, q', u, u', c) + e
+
+with ``Q_nl`` computed by :class:`sealab_ros.core.integrators.NonlinearForces` (the object the
+plant's integrator uses: lift-off, end stops, the commanded damping ``c``), integrated over the
+filter step by the plant's own scheme (ETD2RK on sub-steps of at most MAX_SUBSTEP: the linear
+part exact by ``expm``, the nonlinear force linear over each sub-step; Cox & Matthews 2002).
+The sea enters as the elevation ``u`` (and ``u'``) at each probe, each a second-order
+resonator driven by coloured noise (Fossen 2011, sec. 8.2.5), fitted to the scenario's sea
+record (:func:`probe_sea_model`)::
+
+    u'' = -w0^2 u - 2 zeta w0 u' + eta,    eta' = -wc eta + sqrt(2 wc) s_eta w   (per probe)
+
+The drift force ``e``, the IMU biases, the IMU scale-factor and misalignment terms ``T`` and
+the readings (IMU rows with the anti-alias moment expansion, strokes) are the linear filter's
+(``state_filter``): the IMU rows' motion part is ``r (a0 + a1 A + a2 A^2) x`` of the linear
+part plus the nonlinear acceleration ``M^-1 Q_nl`` (undelayed: its derivatives are not in the
+linear ``A``), times ``(I + T)``.
+
+The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints``
+(alpha UKF_ALPHA, beta 2, kappa 3 - dim; Wan & van der Merwe 2000). filterpy calls ``fx`` and
+``hx`` once per sigma point; the sigma points are here propagated through the core model all
+at once (NonlinearForces is vectorised over a leading axis) and handed to filterpy in its
+order. Process noise is additive (van Loan on the linear part), as filterpy's UKF assumes.
+"""
+import math
+
+import numpy as np
+import scipy.linalg
+from filterpy.common import van_loan_discretization
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from sealab_ros.core import state_filter as sf
+from sealab_ros.core.errors import InputError
+from sealab_ros.core.integrators import Integrator
+
+_SOURCE = 'UnscentedStateFilter'
+#: Longest sub-step (s) of the process model: the skids' heave on the water (11 Hz on
+#: sealab_three_wing) must be resolved by the explicit nonlinear force.
+MAX_SUBSTEP = 0.001
+#: Sigma-point spread (Wan & van der Merwe 2000 suggest 1e-3 .. 1; a wider spread samples the
+#: contact's kink, not only the tangent at the mean).
+UKF_ALPHA = 0.5
+#: A vessel whose contacts are dry (or pull) for more than this fraction of the design sea's
+#: linear response needs this filter (:func:`lift_off_fraction`).
+LIFT_OFF_FRACTION = 0.01
+#: kappa of the sigma points (0: no negative weight beyond the scaled set's own).
+UKF_KAPPA = 0.0
+
+
+def lift_off_fraction(model, u, ud, dt):
+    """Fraction of a sea record's samples in which the vessel's linear response has a lift-off
+    contact dry or pulling (the test of ``simulate._linear_solution_valid``, per sample)."""
+    if not np.any(model.con_lift_off):
+        return 0.0
+    integrator = Integrator(model, dt, 'exact')
+    x = integrator.solve_linear(np.zeros(2 * model.n), integrator.linear_forces(u, ud))
+    n, nl = model.n, integrator.nonlinear
+    sc = x[:, :n] @ model.con_G.T + u @ model.con_H.T
+    scd = x[:, n:] @ model.con_G.T + ud @ model.con_H.T
+    immersion = model.con_immersion - sc
+    total = model.con_preload - nl.k_ref * sc - nl.c_ref * scd
+    lift = model.con_lift_off
+    off = (immersion[:, lift] <= 0.0) | (total[:, lift] < 0.0)
+    return float(np.mean(np.any(off, axis=1)))
+
+
+def probe_sea_model(model, u, dt):
+    """(std (n_probes,), w0, zeta) of the elevation at the probes, fitted to a sea record.
+
+    Per probe the std; ``w0`` and ``zeta`` from the summed Welch spectrum's peak and its
+    half-power band (as :func:`state_filter.sea_model_from_record` does for the force).
+    """
+    elevation = np.asarray(u, float)[:, :model.n_probes]
+    std = elevation.std(axis=0)
+    w0, zeta = sf.resonance_fit(elevation, dt)
+    return std, w0, zeta
+
+
+class UnscentedStateFilter(sf.StateFilter):
+    """UKF of a vessel's full state with the core model's nonlinear contacts (module doc).
+
+    ``probe_std`` (n_probes,), ``probe_frequency`` (rad/s) and ``probe_damping_ratio`` set the
+    sea-elevation model (:func:`probe_sea_model`); ``sea_force_std`` and ``wave_frequency``
+    (as for StateFilter) only the drift force's scale. Other arguments as StateFilter.
+    """
+
+    def __init__(self, model, dt, sea_force_std, wave_frequency, probe_std, probe_frequency,
+                 probe_damping_ratio, **kwargs):
+        self.probe_std = np.asarray(probe_std, float).reshape(-1)
+        if self.probe_std.shape != (model.n_probes,) or not np.all(np.isfinite(self.probe_std)):
+            raise InputError(_SOURCE, 'probe_std', probe_std,
+                             f'must be {model.n_probes} finite values (m), one per probe')
+        self.probe_frequency = float(probe_frequency)
+        self.probe_damping_ratio = float(probe_damping_ratio)
+        self.nonlinear = Integrator(model, MAX_SUBSTEP, 'exact').nonlinear
+        super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
+
+    # -- layout: [q, v, u, u', eta (per probe), e, biases, sensor terms] -----------------------
+
+    def _build_channels(self):
+        super()._build_channels()
+        n, p = self.n, self.model.n_probes
+        n_motion = 2 * n + 3 * p + n
+        shift = n_motion - 6 * n          # the linear filter's xi, d, eta are replaced
+        self.slice_u = slice(2 * n, 2 * n + p)
+        self.slice_ud = slice(2 * n + p, 2 * n + 2 * p)
+        self.slice_eta = slice(2 * n + 2 * p, 2 * n + 3 * p)
+        self.slice_e = slice(2 * n + 3 * p, n_motion)
+        self.slice_d_int = self.slice_d = slice(0, 0)    # no force resonator states
+        for name in ('slice_accel_bias', 'slice_gyro_bias', 'slice_accel_sensor',
+                     'slice_gyro_sensor'):
+            old = getattr(self, name)
+            setattr(self, name, slice(old.start + shift, old.stop + shift))
+        self.dim_x += shift
+        self.n_motion = n_motion
+        self._term_col = self._term_col + shift
+        labels, probes = self.model.dof_labels, self.model.probe_names
+        self.state_names = tuple(
+            [f'q:{d}' for d in labels] + [f'v:{d}' for d in labels]
+            + [f'u:{pr}' for pr in probes] + [f'ud:{pr}' for pr in probes]
+            + [f'eta:{pr}' for pr in probes] + [f'e:{d}' for d in labels]
+            + list(self.state_names[6 * n:]))
+
+    def _probe_gain(self):
+        """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
+        w0, zeta = self.probe_frequency, self.probe_damping_ratio
+        wc = self.colour_ratio * w0
+        A = np.array([[0.0, 1.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0], [0.0, 0.0, -wc]])
+        B = np.array([[0.0], [0.0], [math.sqrt(2.0 * wc)]])
+        X = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+        return math.sqrt(X[0, 0])
+
+    def continuous_matrices(self, c=None):
+        """(A, G, C, sigma) of the linear part ``x' = A x + G w`` (nominal damping: the damping
+        commanded is in Q_nl, as in the plant)."""
+        m, n, p = self.model, self.n, self.model.n_probes
+        A = np.zeros((self.dim_x, self.dim_x))
+        sq, sv, su, sud = self.slice_q, self.slice_v, self.slice_u, self.slice_ud
+        A[sq, sv] = np.eye(n)
+        A[sv, sq] = -m.M_inv @ m.K
+        A[sv, sv] = -m.M_inv @ m.C
+        A[sv, su] = m.M_inv @ m.E_u[:, :p]
+        A[sv, sud] = m.M_inv @ m.E_v[:, :p]
+        A[sv, self.slice_e] = m.M_inv
+        A[self.slice_e, self.slice_e] = -np.eye(n) / sf.DRIFT_TIME
+        w0, zeta = self.probe_frequency, self.probe_damping_ratio
+        wc = self.colour_ratio * w0
+        A[su, sud] = np.eye(p)
+        A[sud, su] = -w0 * w0 * np.eye(p)
+        A[sud, sud] = -2.0 * zeta * w0 * np.eye(p)
+        A[sud, self.slice_eta] = np.eye(p)
+        A[self.slice_eta, self.slice_eta] = -wc * np.eye(p)
+        sigma = np.maximum(self.sea_force_std, sf.DISTURBANCE_ACCEL_FLOOR * np.diag(m.M))
+        G = np.zeros((self.dim_x, self.dim_x))
+        G[self.slice_eta, self.slice_eta] = np.diag(math.sqrt(2.0 * wc) * self.probe_std
+                                                    / self._probe_gain())
+        G[self.slice_e, self.slice_e] = np.diag(math.sqrt(2.0 / sf.DRIFT_TIME)
+                                                * sf.DRIFT_FRACTION * sigma)
+        G[self.slice_accel_bias, self.slice_accel_bias] = self.accel_bias_walk * np.eye(
+            self.n_accel_bias)
+        G[self.slice_gyro_bias, self.slice_gyro_bias] = self.gyro_bias_walk * np.eye(
+            self.n_gyro_bias)
+        return A, G, m.C, sigma
+
+    # -- process model: the core's nonlinear right-hand side ---------------------------------
+
+    def _substep_matrices(self, h):
+        """(Phi, Gamma0, Gamma1) of ETD2RK for a sub-step h: ``x1 = Phi x0 + Gamma0 Q0 +
+        Gamma1 (Q1 - Q0)`` for a generalised force linear from Q0 to Q1 over the step
+        (``expm`` of ``[[A, B, 0], [0, 0, I], [0, 0, 0]] h``; Gamma1 = its third block / h)."""
+        key = ('sub', round(h, 12))
+        cached = self._transition_cache.get(key)
+        if cached is None:
+            A, _, _, _ = self.continuous_matrices()
+            d, n = self.dim_x, self.n
+            B = np.zeros((d, n))
+            B[self.slice_v] = self.model.M_inv
+            aug = np.zeros((d + 2 * n, d + 2 * n))
+            aug[:d, :d] = A
+            aug[:d, d:d + n] = B
+            aug[d:d + n, d + n:] = np.eye(n)
+            E = scipy.linalg.expm(aug * h)
+            cached = (E[:d, :d], E[:d, d:d + n], E[:d, d + n:] / h)
+            self._transition_cache[key] = cached
+        return cached
+
+    def nonlinear_force(self, X):
+        """Q_nl (N, n) of the core model at states X (N, dim_x), at the damping in force."""
+        n, p = self.n, self.model.n_probes
+        u = np.zeros((len(X), self.model.n_inputs))
+        ud = np.zeros_like(u)
+        u[:, :p] = X[:, self.slice_u]
+        ud[:, :p] = X[:, self.slice_ud]
+        return self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping)
+
+    def propagate(self, X, dt):
+        """States X (N, dim_x) after dt seconds of the core model (ETD2RK sub-steps)."""
+        steps = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
+        Phi, G0, G1 = self._substep_matrices(dt / steps)
+        X = np.array(X, float)
+        for _ in range(steps):
+            Q0 = self.nonlinear_force(X)
+            Xp = X @ Phi.T + Q0 @ G0.T
+            X = Xp + (self.nonlinear_force(Xp) - Q0) @ G1.T
+        return X
+
+    def readings(self, X):
+        """Noise-free readings (N, dim_z) at states X: IMU rows with (I + T), then strokes."""
+        H_base, _ = self._measurement()
+        rows = self.motion_rows(H_base)
+        read = X @ rows.T
+        # The nonlinear acceleration M^-1 Q_nl seen by each IMU row (undelayed).
+        acc_nl = self.nonlinear_force(X) @ self.model.M_inv.T
+        for k, (mount, axis) in enumerate(self.accel_channels):
+            kin = self.model.mounts[mount]
+            read[:, k] += acc_nl @ (kin.surge_q, kin.sway_q, kin.vertical_q)[axis]
+        Z = np.empty((len(X), self.dim_z))
+        Z[:, :rows.shape[0]] = read
+        if len(self._term_col):
+            np.add.at(Z.T, self._term_row, (X[:, self._term_col] * read[:, self._term_source]).T)
+        bias = slice(self.slice_accel_bias.start, self.slice_gyro_bias.stop)
+        Z[:, :rows.shape[0]] += X[:, bias]
+        p = self.model.n_probes
+        Z[:, rows.shape[0]:] = X[:, :self.n] @ self.model.sus_G.T \
+            + X[:, self.slice_u] @ self.model.sus_H[:, :p].T
+        return Z
+
+    def acceleration(self, x=None):
+        """q'' of the core model at state x (default the estimate): sea, contacts, damping."""
+        x = self.state_vector if x is None else np.asarray(x, float)
+        m, n, p = self.model, self.n, self.model.n_probes
+        q, v = x[:n], x[n:2 * n]
+        force = (m.E_u[:, :p] @ x[self.slice_u] + m.E_v[:, :p] @ x[self.slice_ud]
+                 + self.nonlinear_force(x[None, :])[0] + x[self.slice_e])
+        return m.M_inv @ (force - m.K @ q - m.C @ v)
+
+    # -- filter --------------------------------------------------------------------------------
+
+    def transition(self, dt):
+        """(F, Q, B) of the linear part over dt (Q is the UKF's additive process noise)."""
+        key = ('lin', round(float(dt), 12))
+        cached = self._transition_cache.get(key)
+        if cached is None:
+            A, G, _, _ = self.continuous_matrices()
+            F, Q = van_loan_discretization(A, G, dt)
+            cached = (F, 0.5 * (Q + Q.T), None)
+            self._transition_cache[key] = cached
+        return cached
+
+    def _damping_key(self):
+        return ()     # the damping is in Q_nl, not in the matrices
+
+    def reset(self):
+        points = MerweScaledSigmaPoints(self.dim_x, alpha=UKF_ALPHA, beta=2.0,
+                                        kappa=UKF_KAPPA)
+        ukf = UnscentedKalmanFilter(dim_x=self.dim_x, dim_z=self.dim_z, dt=self.dt,
+                                    fx=self._fx, hx=self._hx, points=points)
+        ukf.x = np.zeros(self.dim_x)
+        ukf.P = self.prior_covariance()
+        ukf.R = self.R.copy()
+        _, ukf.Q, _ = self.transition(self.dt)
+        self.kf = ukf
+        self._batch = None
+        self.t = None
+        self.steps = 0
+        self.last_nis = None
+        self.last_used = np.zeros(self.dim_z, bool)
+
+    # filterpy evaluates fx / hx one sigma point at a time; the batch is computed at once
+    # (vectorised over the points) and handed out in filterpy's order.
+    def _fx(self, x, dt):
+        return self._next(x)
+
+    def _hx(self, x):
+        return self._next(x)
+
+    def _next(self, x):
+        values, index = self._batch
+        self._batch = (values, index + 1)
+        return values[index]
+
+    def step(self, t, imu=None, strokes=None):
+        t = float(t)
+        ukf = self.kf
+        if self.t is not None:
+            dt = t - self.t
+            if not 0.0 < dt <= sf.MAX_STEP:
+                raise InputError(_SOURCE, 't', t, f'must be later than the previous step '
+                                 f'{self.t!r} by at most {sf.MAX_STEP:g} s (reset first)')
+            _, ukf.Q, _ = self.transition(dt)
+            sigmas = ukf.points_fn.sigma_points(ukf.x, ukf.P)
+            self._batch = (self.propagate(sigmas, dt), 0)
+            ukf.predict(dt=dt)
+        else:
+            # First call: no prediction, the sigma points of the prior are the update's.
+            ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
+        z, used = self.measurement_vector(imu, strokes)
+        if used.any():
+            self._batch = (self.readings(ukf.sigmas_f)[:, used], 0)
+            ukf.update(z[used], R=self.R[np.ix_(used, used)])
+            y = ukf.y
+            with np.errstate(over='ignore', invalid='ignore'):
+                self.last_nis = float(y @ np.linalg.solve(ukf.S, y))
+        else:
+            self.last_nis = 0.0
+        ukf.P = 0.5 * (ukf.P + ukf.P.T)
+        self.last_used = used
+        self.t = t
+        self.steps += 1
+        return self.x
+
+    # -- results (the UKF's x is 1-D) ----------------------------------------------------------
+
+    @property
+    def state_vector(self):
+        return self.kf.x
+
+
+def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
+    """The vessel's state filter for a design sea record: 'kf' (StateFilter), 'ukf'
+    (UnscentedStateFilter) or 'auto' (the UKF where the linear response of the design sea has
+    a lift-off contact dry or pulling for more than LIFT_OFF_FRACTION of the time).
+
+    Returns (filter, kind chosen, lift-off fraction).
+    """
+    if kind not in ('auto', 'kf', 'ukf'):
+        raise InputError(_SOURCE, 'filter', kind, "must be 'auto', 'kf' or 'ukf'")
+    fraction = lift_off_fraction(model, u, ud, internal_dt)
+    if kind == 'auto':
+        kind = 'ukf' if fraction > LIFT_OFF_FRACTION else 'kf'
+    sea = sf.sea_model_from_record(model, u, ud, internal_dt)
+    if kind == 'kf':
+        kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
+        return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction
+    probe_std, w0, zeta = probe_sea_model(model, u, internal_dt)
+    return (UnscentedStateFilter(model, dt, sea.force_std, sea.frequency, probe_std, w0, zeta,
+                                 **kwargs), kind, fraction)
