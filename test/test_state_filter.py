@@ -275,10 +275,12 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert ukf_cost > kf_cost
 
 
-@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise diverges (heave '
-                   'error 75 mm of 7 mm rms in 20 s, NEES ~1e7): the sea-elevation resonator '
-                   'predicts the skid contact rate poorly (0.24 m/s of 0.96 m/s per 5 ms step '
-                   'with the true state) and its process noise does not cover it')
+@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable and far '
+                   'nearer consistency than the KF (60 s: NEES 353 vs 5533, NIS 6.0 vs 10.7 of '
+                   'dim 7), but the absolute heave is off by ~10 mm (heave rms error 11.5 mm '
+                   'of 5.1 mm in 6 s, 11.0 of 7.2 in 60 s) with the hull z accelerometer bias '
+                   '0.1 m/s^2 off and over-confident (e^2/P 152): the mean contact force the '
+                   'sigma points rectify is not the sea\'s')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = _ukf_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'

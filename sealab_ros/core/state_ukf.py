@@ -25,10 +25,13 @@ part plus the nonlinear acceleration ``M^-1 Q_nl`` (undelayed: its derivatives a
 linear ``A``), times ``(I + T)``.
 
 The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints``
-(alpha UKF_ALPHA, beta 2, kappa 3 - dim; Wan & van der Merwe 2000). filterpy calls ``fx`` and
-``hx`` once per sigma point; the sigma points are here propagated through the core model all
-at once (NonlinearForces is vectorised over a leading axis) and handed to filterpy in its
-order. Process noise is additive (van Loan on the linear part), as filterpy's UKF assumes.
+(alpha UKF_ALPHA, beta 2, kappa UKF_KAPPA; Wan & van der Merwe 2000). filterpy calls ``fx``
+and ``hx`` once per sigma point; here the sigma points are propagated through the core model
+all at once (NonlinearForces is vectorised over a leading axis) and the readings computed at
+once and handed to filterpy in its order (:class:`BatchUnscentedKalmanFilter`). Process noise
+is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: 0.7-1.3 ms per
+5 ms step on sealab_three_wing (39 states, 79 sigma points) against 0.14-0.4 ms for the
+linear filter (36 states), on the shared CI machine.
 """
 import math
 
@@ -42,15 +45,20 @@ from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 
 _SOURCE = 'UnscentedStateFilter'
-#: Longest sub-step (s) of the process model: the skids' heave on the water (11 Hz on
-#: sealab_three_wing) must be resolved by the explicit nonlinear force.
-MAX_SUBSTEP = 0.001
-#: Sigma-point spread (Wan & van der Merwe 2000 suggest 1e-3 .. 1; a wider spread samples the
-#: contact's kink, not only the tangent at the mean).
-UKF_ALPHA = 0.5
+#: Longest sub-step (s) of the process model. One 5 ms ETD2RK step from the true state of
+#: sealab_cruise is off by 0.41 mm in skid heave whether taken in one or five sub-steps (the
+#: sea's unknown evolution, not the integration, dominates), so the 200 Hz step is one.
+MAX_SUBSTEP = 0.005
+#: Sigma-point spread (Wan & van der Merwe 2000 suggest 1e-3 .. 1; the widest samples the
+#: contact's kink, not only the tangent at the mean: sealab_cruise, 20 s, NEES 209 at 1.0 and
+#: 370 at 0.5, 1e7 at 0.1).
+UKF_ALPHA = 1.0
 #: A vessel whose contacts are dry (or pull) for more than this fraction of the design sea's
 #: linear response needs this filter (:func:`lift_off_fraction`).
 LIFT_OFF_FRACTION = 0.01
+#: Corner of the noise colouring the probe elevation, as a multiple of w0: high, the elevation
+#: rate at speed is rough over a filter step.
+PROBE_COLOUR_RATIO = 20.0
 #: kappa of the sigma points (0: no negative weight beyond the scaled set's own).
 UKF_KAPPA = 0.0
 
@@ -72,16 +80,65 @@ def lift_off_fraction(model, u, ud, dt):
     return float(np.mean(np.any(off, axis=1)))
 
 
-def probe_sea_model(model, u, dt):
+def _resonator_covariance(w0, zeta, colour_ratio):
+    """(A, X) of the probe resonator [u, u', eta] and its stationary covariance (unit noise)."""
+    wc = colour_ratio * w0
+    A = np.array([[0.0, 1.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0], [0.0, 0.0, -wc]])
+    B = np.array([[0.0], [0.0], [math.sqrt(2.0 * wc)]])
+    return A, scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+
+
+def probe_sea_model(model, u, ud, dt, lag, colour_ratio=PROBE_COLOUR_RATIO):
     """(std (n_probes,), w0, zeta) of the elevation at the probes, fitted to a sea record.
 
-    Per probe the std; ``w0`` and ``zeta`` from the summed Welch spectrum's peak and its
-    half-power band (as :func:`state_filter.sea_model_from_record` does for the force).
+    What the skids feel over a filter step is the elevation rate ``u'``: at 25 m/s it is rough
+    (sealab_cruise: std 3.4 m/s, its 5 ms increments as large). The resonator is fitted to
+    the record's ratio ``std(u') / std(u)`` (Rice's frequency) and to the correlation of
+    ``u'`` over ``lag`` seconds (the filter step), the model's from its stationary covariance
+    ``X`` (Lyapunov) and ``corr(tau) = [expm(A tau) X]_{u'u'} / X_{u'u'}``.
     """
-    elevation = np.asarray(u, float)[:, :model.n_probes]
+    from scipy import optimize
+    p = model.n_probes
+    elevation, rate = np.asarray(u, float)[:, :p], np.asarray(ud, float)[:, :p]
     std = elevation.std(axis=0)
-    w0, zeta = sf.resonance_fit(elevation, dt)
+    if not np.all(std > 0):
+        raise InputError(_SOURCE, 'sea record', 'calm probe', 'every probe must see the sea')
+    rice = float(np.mean(rate.std(axis=0) / std))
+    k = max(1, int(round(lag / dt)))
+    centred = rate - rate.mean(axis=0)
+    corr = float(np.mean(np.sum(centred[k:] * centred[:-k], axis=0)
+                         / np.sum(centred * centred, axis=0)))
+
+    def residual(params):
+        w0, zeta = np.exp(params)
+        A, X = _resonator_covariance(w0, zeta, colour_ratio)
+        model_corr = (scipy.linalg.expm(A * k * dt) @ X)[1, 1] / X[1, 1]
+        return [math.log(math.sqrt(X[1, 1] / X[0, 0]) / rice), model_corr - corr]
+    fit = optimize.least_squares(residual, [math.log(rice), math.log(0.3)],
+                                 bounds=([-10.0, math.log(0.01)], [10.0, math.log(5.0)]))
+    w0, zeta = (float(v) for v in np.exp(fit.x))
     return std, w0, zeta
+
+
+class BatchUnscentedKalmanFilter(UnscentedKalmanFilter):
+    """filterpy's UKF with its two per-sigma-point loops done on all points at once.
+
+    ``compute_process_sigmas`` (filterpy calls ``fx`` per point) propagates the whole sigma set
+    through ``propagate(sigmas, dt)``; ``cross_variance`` (a loop of outer products) is the
+    same sum ``sum_i Wc_i (X_i - x)(Z_i - z)^T`` as one product. Predict, update and the
+    unscented transform are filterpy's.
+    """
+
+    def __init__(self, propagate, **kwargs):
+        super().__init__(fx=None, **kwargs)
+        self._propagate = propagate
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args):
+        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        self.sigmas_f = self._propagate(sigmas, dt)
+
+    def cross_variance(self, x, z, sigmas_f, sigmas_h):
+        return ((sigmas_f - x) * self.Wc[:, None]).T @ (sigmas_h - z)
 
 
 class UnscentedStateFilter(sf.StateFilter):
@@ -131,11 +188,8 @@ class UnscentedStateFilter(sf.StateFilter):
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
-        w0, zeta = self.probe_frequency, self.probe_damping_ratio
-        wc = self.colour_ratio * w0
-        A = np.array([[0.0, 1.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0], [0.0, 0.0, -wc]])
-        B = np.array([[0.0], [0.0], [math.sqrt(2.0 * wc)]])
-        X = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+        _, X = _resonator_covariance(self.probe_frequency, self.probe_damping_ratio,
+                                     PROBE_COLOUR_RATIO)
         return math.sqrt(X[0, 0])
 
     def continuous_matrices(self, c=None):
@@ -152,7 +206,7 @@ class UnscentedStateFilter(sf.StateFilter):
         A[sv, self.slice_e] = m.M_inv
         A[self.slice_e, self.slice_e] = -np.eye(n) / sf.DRIFT_TIME
         w0, zeta = self.probe_frequency, self.probe_damping_ratio
-        wc = self.colour_ratio * w0
+        wc = PROBE_COLOUR_RATIO * w0
         A[su, sud] = np.eye(p)
         A[sud, su] = -w0 * w0 * np.eye(p)
         A[sud, sud] = -2.0 * zeta * w0 * np.eye(p)
@@ -261,8 +315,8 @@ class UnscentedStateFilter(sf.StateFilter):
     def reset(self):
         points = MerweScaledSigmaPoints(self.dim_x, alpha=UKF_ALPHA, beta=2.0,
                                         kappa=UKF_KAPPA)
-        ukf = UnscentedKalmanFilter(dim_x=self.dim_x, dim_z=self.dim_z, dt=self.dt,
-                                    fx=self._fx, hx=self._hx, points=points)
+        ukf = BatchUnscentedKalmanFilter(self.propagate, dim_x=self.dim_x, dim_z=self.dim_z,
+                                         dt=self.dt, hx=self._hx, points=points)
         ukf.x = np.zeros(self.dim_x)
         ukf.P = self.prior_covariance()
         ukf.R = self.R.copy()
@@ -274,15 +328,9 @@ class UnscentedStateFilter(sf.StateFilter):
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
 
-    # filterpy evaluates fx / hx one sigma point at a time; the batch is computed at once
-    # (vectorised over the points) and handed out in filterpy's order.
-    def _fx(self, x, dt):
-        return self._next(x)
-
+    # filterpy's update evaluates hx one sigma point at a time; the readings of all points are
+    # computed at once (vectorised) and handed out in filterpy's order.
     def _hx(self, x):
-        return self._next(x)
-
-    def _next(self, x):
         values, index = self._batch
         self._batch = (values, index + 1)
         return values[index]
@@ -296,8 +344,6 @@ class UnscentedStateFilter(sf.StateFilter):
                 raise InputError(_SOURCE, 't', t, f'must be later than the previous step '
                                  f'{self.t!r} by at most {sf.MAX_STEP:g} s (reset first)')
             _, ukf.Q, _ = self.transition(dt)
-            sigmas = ukf.points_fn.sigma_points(ukf.x, ukf.P)
-            self._batch = (self.propagate(sigmas, dt), 0)
             ukf.predict(dt=dt)
         else:
             # First call: no prediction, the sigma points of the prior are the update's.
@@ -340,6 +386,6 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     if kind == 'kf':
         kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
         return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction
-    probe_std, w0, zeta = probe_sea_model(model, u, internal_dt)
+    probe_std, w0, zeta = probe_sea_model(model, u, ud, internal_dt, dt)
     return (UnscentedStateFilter(model, dt, sea.force_std, sea.frequency, probe_std, w0, zeta,
                                  **kwargs), kind, fraction)
