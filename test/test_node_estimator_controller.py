@@ -453,6 +453,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu, JointState
     from sealab_ros.core import state_filter as sf
+    from sealab_ros.core import state_ukf
     from sealab_ros.core.scenario import load_scenario, sea_record
     from sealab_ros.core.simulate import simulate
     from sealab_ros.nodes.common import RELIABLE_QOS
@@ -461,7 +462,6 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     scenario = load_scenario('default')
     model = scenario.model()
     _, u_full, ud_full, _ = sea_record(scenario, model)
-    sigma, w0 = sf.disturbance_from_record(model, u_full, ud_full, scenario.internal_dt)
     short = dataclasses.replace(scenario, duration=STATE_STAMPS * T)
     t, u, ud, _ = sea_record(short, model)
     result = simulate(model, t, u, ud, output_every=short.control_every)
@@ -471,8 +471,11 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     command = [600.0, 40.0]
 
     def filt():
-        f = sf.StateFilter(model, T, sigma, w0, mounts=mounts, imu=scenario.imu_preset,
-                           stroke_noise_std=scenario.stroke_noise_std)
+        # As the node builds it: the sea model fitted to the scenario's design sea.
+        f, _, _ = state_ukf.make_state_filter(model, T, u_full, ud_full, scenario.internal_dt,
+                                              kind='kf', mounts=mounts,
+                                              imu=scenario.imu_preset,
+                                              stroke_noise_std=scenario.stroke_noise_std)
         f.set_damping(command)
         return f
 

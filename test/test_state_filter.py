@@ -146,13 +146,13 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'rescue_catamaran': 'NEES 35.3 above [16.8, 23.5] (14 independent samples, dim 20): the '
+    'rescue_catamaran': 'NEES 35.1 above [16.8, 23.5] (14 independent samples, dim 20): the '
                         'scale-factor states T_acc (mean e^2/P 14 over 6) are over-confident',
-    'sealab_three_wing': 'NEES 5533: the skids leave the water; the linear filter cannot follow '
+    'sealab_three_wing': 'NEES 5536: the skids leave the water; the linear filter cannot follow '
                          'and the sensor-error states absorb the contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 5.69 below [7.90, 8.10] (6282 independent): the hull and cabin '
+    'fridsma_cabin': 'NIS 5.69 below [7.90, 8.10] (6281 independent): the hull and cabin '
                      'accelerometer innovations are smaller than S (sea-force process noise)',
     'rescue_catamaran': 'NIS 4.52 below [6.92, 7.08]: the pontoon accelerometers read y^2/S '
                         '0.1 (the resonator sea force changes more per step than the sea does)',
@@ -276,8 +276,8 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
 
 
 @pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable and far '
-                   'nearer consistency than the KF (60 s: NEES 353 vs 5533, NIS 6.0 vs 10.7 of '
-                   'dim 7), but the absolute heave is off by ~10 mm (heave rms error 11.5 mm '
+                   'nearer consistency than the KF (60 s: NEES 353 vs 5536, NIS 6.0 vs 10.7 of '
+                   'dim 7), but the absolute heave is off by ~10 mm (heave rms error 11.2 mm '
                    'of 5.1 mm in 6 s, 11.0 of 7.2 in 60 s) with the hull z accelerometer bias '
                    '0.1 m/s^2 off and over-confident (e^2/P 152): the mean contact force the '
                    'sigma points rectify is not the sea\'s')

@@ -96,9 +96,10 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
-#: Start-up priors: 'rest' (the plant starts at rest at equilibrium, as a run from t = 0 does:
-#: displacements to INITIAL_Q_STD, rates to INITIAL_V_STD) or 'stationary' (anywhere in the
-#: sea: the process model's stationary covariance, for a filter started mid-run).
+#: Start-up priors: 'rest' (the plant starts at rest at equilibrium and the sea ramps in, as a
+#: run from t = 0 does: displacements to INITIAL_Q_STD, rates to INITIAL_V_STD, sea force
+#: zero) or 'stationary' (anywhere in the sea: the process model's stationary covariance,
+#: for a filter started mid-run).
 INITIAL_PRIORS = ('rest', 'stationary')
 INITIAL_Q_STD = 0.01
 INITIAL_V_STD = 0.05
@@ -194,7 +195,8 @@ class StateFilter:
                  stroke_noise_std=0.001, stroke_range=None,
                  wave_damping_ratio=DEFAULT_WAVE_DAMPING_RATIO,
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
-                 compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest'):
+                 compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
+                 sensor_error_states=True):
         self.model = model
         n = model.n
         self.n = n
@@ -247,6 +249,7 @@ class StateFilter:
         self.gyro_model_std = require_range(_SOURCE, 'gyro_model_std', gyro_model_std,
                                             low=0.0, unit='rad/s')
         self.imu = imu
+        self.sensor_error_states = bool(sensor_error_states)
         if initial not in INITIAL_PRIORS:
             raise InputError(_SOURCE, 'initial', initial, f'must be one of {INITIAL_PRIORS}')
         self.initial = initial
@@ -287,10 +290,12 @@ class StateFilter:
         # Scale-factor and misalignment entries T[a, j] = ((I + diag(s)) (I + M) - I)[a, j]
         # of each IMU, for every used axis a and every axis j of the same mount that sees
         # motion (an axis without motion adds nothing to another's reading).
+        # Without them (sensor_error_states=False) they are left out, as before.
+        use = self.sensor_error_states
         self.accel_sensor_terms = [(mount, a, j) for mount, a in self.accel_channels
-                                   for other, j in self.accel_channels if other == mount]
+                                   for other, j in self.accel_channels if other == mount and use]
         self.gyro_sensor_terms = [(mount, a, j) for mount, a in self.gyro_channels
-                                  for other, j in self.gyro_channels if other == mount]
+                                  for other, j in self.gyro_channels if other == mount and use]
         n_bias = self.n_accel_bias + self.n_gyro_bias
         self.dim_x = (6 * n + n_bias + len(self.accel_sensor_terms)
                       + len(self.gyro_sensor_terms))
@@ -502,6 +507,19 @@ class StateFilter:
         rows[:, self.slice_accel_bias.start:] = 0.0
         return rows
 
+    def bilinear_variance(self, P):
+        """(dim_z,) the readings' variance the linearisation drops: ``sum_j var(T_aj)
+        var(r_j x)`` per IMU row (the product of two uncertain factors, second-order EKF;
+        Gelb 1974, sec. 6.1). Large at start-up, when neither the motion nor T is known."""
+        extra = np.zeros(self.dim_z)
+        if not len(self._term_col):
+            return extra
+        H_base, _ = self._measurement()
+        rows = self.motion_rows(H_base)[self._term_source]
+        motion_var = np.einsum('ij,jk,ik->i', rows, P, rows)
+        np.add.at(extra, self._term_row, P[self._term_col, self._term_col] * motion_var)
+        return extra
+
     def linearised_measurement(self, x):
         """(H, z_offset) of the readings linearised at x (an EKF step for the sensor errors).
 
@@ -576,8 +594,14 @@ class StateFilter:
         P = np.zeros((self.dim_x, self.dim_x))
         stationary = self.stationary_covariance()
         if self.initial == 'rest':
-            # At rest at equilibrium: the displacements and rates to INITIAL_Q_STD and
-            # INITIAL_V_STD, the sea and drift states with their stationary spread.
+            # At rest at equilibrium with the sea ramping in: the displacements and rates to
+            # INITIAL_Q_STD and INITIAL_V_STD, the sea and drift states at zero with the
+            # spread one step of process noise gives them. A sea force taken as already
+            # stationary at t = 0 splits the first readings' offset (the accelerometer biases,
+            # 0.2 m/s^2 on mems_16g) between bias and acceleration, and the acceleration
+            # share integrates into the absolute heave.
+            _, Q, _ = self.transition(self.dt)
+            stationary = Q[:self.n_motion, :self.n_motion].copy()
             stationary[:2 * self.n, :] = stationary[:, :2 * self.n] = 0.0
             idx = np.arange(2 * self.n)
             stationary[idx, idx] = np.r_[np.full(self.n, INITIAL_Q_STD ** 2),
@@ -673,7 +697,8 @@ class StateFilter:
         z = np.where(used, z + offset, 0.0)
         if not used.all():
             H = H * used[:, None]
-        self.kf.update(z[:, None], R=self.R, H=H)
+        R = self.R + np.diag(self.bilinear_variance(self.kf.P))
+        self.kf.update(z[:, None], R=R, H=H)
         y = self.kf.y[used, 0]
         S = self.kf.S[np.ix_(used, used)]
         with np.errstate(over='ignore', invalid='ignore'):   # a corrupted step: see fault()
