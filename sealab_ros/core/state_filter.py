@@ -1,5 +1,6 @@
-"""Vessel state Kalman filter: every dof of the vessel model, its rates, the sea disturbance and
-the IMU biases, from all IMUs and one stroke potentiometer per suspension.
+"""Vessel state Kalman filter: every dof of the vessel model, its rates, the sea disturbance, the
+IMU biases and scale-factor/misalignment terms, from all IMUs and one stroke potentiometer per
+suspension. For vessels whose contacts leave the water see ``state_ukf`` (the UKF).
 
 Process model: the vessel's own linear equations of motion (:class:`~sealab_ros.core.model.
 VesselModel`, the matrices the plant integrates, not a copy), driven by an unknown generalised
@@ -13,7 +14,10 @@ model (a second-order resonator at the sea's frequency ``w0``, damping ratio ``z
     e' = -e / T_e + sqrt(2 / T_e) sigma_e w_e     slowly varying drift force (per dof)
     b' = w_b                                     accelerometer and gyro biases (random walk)
 
-State ``x = [q, q', xi, d, eta, e (n each), b_acc (n_a), b_gyro (n_g)]``. ``d`` is the
+State ``x = [q, q', xi, d, eta, e (n each), b_acc (n_a), b_gyro (n_g), T_acc, T_gyro]``
+(``T``: the IMUs' scale-factor and misalignment terms, below). ``w0`` and ``zeta`` are fitted
+to the scenario's sea record (:func:`sea_model_from_record`: the peak and half-power band of
+its force spectrum; a regular sea gets zeta ~0.03, a JONSWAP sea ~0.2). ``d`` is the
 first-order (wave-frequency) force, stationary std ``sigma_d`` (``s_eta`` is set from the
 Lyapunov solution of the resonator so that it is); the transfer ``d/eta = s / (s^2 + 2 zeta
 w0 s + w0^2)`` has no DC gain, and the coloured ``eta`` makes ``d`` smooth over a step, as a
@@ -49,19 +53,29 @@ stroke's from ``VesselModel.sus_G``: the roll and pitch lever arms are in them):
 
 exactly as :func:`sealab_ros.core.simulate.mount_reading` forms the readings. Only axes that
 see the motion are used (a heave-only pontoon's x and y axes read nothing but bias). The IMU's
-anti-alias filter delays the acceleration by its group delay ``tau_aa``; the filter compensates
-it to first order, ``f(t - tau) = f(t) - tau f'(t)``, with the jerk row from the same model
-(``q''' = M^-1 (d' - K q' - C q'')``, ``d'`` from the resonator), and the gyro's likewise
-(``w(t - tau) = w(t) - tau roll . q''``): at the roll frequencies of a small craft the 6.5 ms
-of the default 50 Hz filter are a 10 % error on the rate.
+anti-alias filter is in the rows: a reading is ``H_aa(d/dt) f`` with ``H_aa(s) ~ a0 + a1 s +
+a2 s^2`` from the impulse response's moments (:func:`antialias_moments`; ``-a1`` is the group
+delay, 6.5 ms for the default 50 Hz filter, a 10 % error on a small craft's roll rate), and
+``d/dt`` of a row ``r`` of the state is ``r A``: the row is ``r (a0 I + a1 A + a2 A^2)``.
 
-Noise: ``R`` holds the IMU white noise over its noise bandwidth, the quantisation step
-``LSB^2 / 12``, and ``accel_model_std`` / ``gyro_model_std`` for what the readings carry but the
-model does not (scale factor and cross-axis coupling of the motion, the anti-alias filter's
-residual shape); the stroke row ``stroke_noise_std^2``. A potentiometer reading at or beyond its
-range ``stroke_range`` is saturated and not fused (like a missing one). The bias states start
-with the datasheet spread: turn-on bias plus scale factor and misalignment acting on gravity
-(on a level IMU at rest, a misalignment ``m`` reads ``m g`` on the horizontal axes).
+IMU errors: ``ImuModel`` reads ``(I + diag(s)) (I + M) f + b + n``. The constant part acting on
+gravity is in the bias states; the part acting on the motion, ``T f_motion`` with ``T = (I +
+diag(s))(I + M) - I``, is correlated with the state (not white: 1 % cross-axis of a planing
+hull's 2.5 m/s^2 heave acceleration is 0.025 m/s^2, five times the white noise), so its entries
+for the axes that see motion are states (random constants, prior std the preset's
+``scale_factor_std`` / ``misalignment_std``; ``cov(b_a, T_az) = g var(T_az)`` because a level
+IMU reads ``T_az g`` as bias). The reading is bilinear in (T, x): each update linearises it at
+the prediction (an EKF step through ``filterpy``'s linear update, :meth:`linearised_measurement`)
+and adds the dropped second-order variance ``var(T) var(r x)`` to R (:meth:`bilinear_variance`).
+
+Noise: ``R`` holds the IMU white noise over its noise bandwidth and the quantisation step
+``LSB^2 / 12`` (``imu_model.imu_covariance``), plus ``accel_model_std`` / ``gyro_model_std``
+(default 0) for what a real IMU has beyond the model; the stroke row ``stroke_noise_std^2``.
+A potentiometer reading at or beyond its range ``stroke_range`` is saturated and not fused
+(like a missing one). The bias states start with the datasheet spread: turn-on bias plus scale
+factor and misalignment acting on gravity. Start-up (``initial``): 'rest' (a run from t = 0:
+at rest, the sea force zero as the sea ramps in) or 'stationary' (the process model's
+stationary covariance, :meth:`stationary_covariance`).
 
 The filter is ``filterpy.kalman.KalmanFilter``. A missing reading zeroes its row of H (zero
 gain: exactly the update without it) and the step is a prediction for that part; the

@@ -21,8 +21,10 @@ Three filters (parameter ``filter``):
   model's nonlinear right-hand side (contacts that lift off, end stops, the commanded damping)
   and the sea elevation at each probe as process model; for craft whose skids leave the water
   (the diagnostic ``lift_off_fraction`` is the share of the design sea's linear response with
-  a contact dry). About 5 ms per step on one core for sealab_three_wing (39 states): it does
-  not keep up with a 200 Hz control rate on the CI machine.
+  a contact dry). 0.7-1.3 ms per step for sealab_three_wing (39 states, 79 sigma points)
+  against 0.14-0.4 ms for ``state`` (measured offline on the shared CI machine): it fits the
+  5 ms period of a 200 Hz control rate. Not yet consistent on sealab_three_wing (see
+  test_state_filter: its absolute heave is ~10 mm off).
 * ``heave``: the older :class:`sealab_ros.core.heave_filter.HeaveFilter`, state
   ``[z_c, v_c, z_u, v_u]`` from two IMUs' vertical specific force and one stroke (no roll
   lever arm: in bow seas its stroke rate is poor), for comparison.
