@@ -28,6 +28,7 @@ from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
+from sealab_ros.core import state_ukf
 
 SOURCES = ('truth', 'estimate')
 #: Default damper bandwidth (Hz): a valve or MR damper of this size settles in ~10 ms.
@@ -106,14 +107,15 @@ class Controller:
         self.c_applied = model.sus_c.copy()
         self.filter = None
         if source == 'estimate':
-            sigma, w0 = sf.disturbance_from_record(model, u, ud, internal_dt)
             mounts = (scenario.imus if scenario is not None and scenario.imus
                       else model.mount_names)
             preset = scenario.imu_preset if scenario is not None else 'mems_16g'
             noise = scenario.stroke_noise_std if scenario is not None else 0.001
-            self.filter = sf.StateFilter(model, self.period, sigma, w0, mounts=mounts,
-                                         imu=preset, stroke_noise_std=noise,
-                                         **(filter_args or {}))
+            # The linear filter as the state_estimator node builds it (sea model fitted to
+            # the record).
+            self.filter, _, _ = state_ukf.make_state_filter(
+                model, self.period, u, ud, internal_dt, kind='kf', mounts=mounts, imu=preset,
+                stroke_noise_std=noise, **(filter_args or {}))
             self.sensors = sf.SensorEmulator(
                 model, 1.0 / self.period, mounts, preset, seed=seed, stroke_noise_std=noise,
                 stroke_range=(self.filter.stroke_low, self.filter.stroke_high))
