@@ -589,3 +589,33 @@ def _make_node(node_module, context):
         return node_module.StateEstimator()
     finally:
         rclpy.node.Node.__init__ = original
+
+
+def test_start_up_from_rest_keeps_the_biases_out_of_the_absolute_heave():
+    """A run from rest (the sea ramps in): the 'rest' prior (sea force zero) puts the first
+    readings' offset into the accelerometer biases; the stationary prior splits it with the
+    sea force and the share integrates into the absolute heave. 7 s, default scenario."""
+    sc = load_scenario('default')
+    model = sc.model()
+    _, u_full, ud_full, _ = sea_record(sc, model)
+    short = dataclasses.replace(sc, duration=7.0)
+    t, u, ud, _ = sea_record(short, model)
+    result = simulate(model, t, u, ud, output_every=short.control_every)
+    dt = sc.control_every * sc.internal_dt
+    sea = sf.sea_model_from_record(model, u_full, ud_full, sc.internal_dt)
+    cabin = model.dof_index('platform.heave')
+    errors = {}
+    for initial in sf.INITIAL_PRIORS:
+        filt = sf.StateFilter(model, dt, sea.force_std, sea.frequency, mounts=sc.imus,
+                              imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
+                              wave_damping_ratio=sea.damping_ratio, initial=initial)
+        sensors = sf.SensorEmulator(model, 1.0 / dt, sc.imus, sc.imu_preset, seed=sc.seed,
+                                    stroke_noise_std=sc.stroke_noise_std,
+                                    stroke_range=(filt.stroke_low, filt.stroke_high))
+        out = sf.run_filter_offline(filt, result, sensors)
+        errors[initial] = out.rms_error(cabin)
+    motion = float(np.std(result.q[:, cabin]))
+    print(f'\n7 s from rest: cabin heave rms error {errors["rest"] * 1e3:.1f} mm (rest prior), '
+          f'{errors["stationary"] * 1e3:.1f} mm (stationary prior) of {motion * 1e3:.1f} mm')
+    assert errors['rest'] < errors['stationary']
+    assert errors['rest'] < 0.25 * motion
