@@ -155,7 +155,10 @@ NIS_STATUS = {
     'fridsma_cabin': 'NIS 5.69 below [7.90, 8.10] (6281 independent): the hull and cabin '
                      'accelerometer innovations are smaller than S (sea-force process noise)',
     'rescue_catamaran': 'NIS 4.52 below [6.92, 7.08]: the pontoon accelerometers read y^2/S '
-                        '0.1 (the resonator sea force changes more per step than the sea does)',
+                        '0.1; the one-step process noise they see, H Q H^T = 1.2e-4 (m/s^2)^2 '
+                        '(4.6 R), comes from eta through the anti-alias jerk term and from the '
+                        'white-driven drift force e: the resonator sea force is rougher over '
+                        '5 ms than the sea',
     'sealab_three_wing': 'NIS 10.7 above [6.88, 7.13]: contacts lifting off (not linear)',
 }
 
