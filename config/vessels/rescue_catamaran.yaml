@@ -36,6 +36,22 @@ points:
   pontoon_right_bow: {body: pontoon_right, at: [1.167, -0.815, 0.0]}
   pontoon_right_mid: {body: pontoon_right, at: [0.0, -0.815, 0.0]}
   pontoon_right_stern: {body: pontoon_right, at: [-1.167, -0.815, 0.0]}
+# Pontoon hull for the BEM coefficients (python -m sealab_ros.hydro rescue_catamaran, cached in
+# rescue_catamaran.hydro.npz). Table 1: hull diameter B_h 0.25 m, waterline length L_w 3.5 m,
+# average draft 0.11-0.16 m. Assumed: a circular cylinder with flat ends, half immersed (draft
+# 0.125 m = radius), each pontoon alone (no interaction across the 1.63 m spacing).
+# Displacement check: 1025 * pi 0.125^2 / 2 * 3.5 = 88 kg per pontoon, 176 kg in all (Table 1:
+# 150-220 kg).
+hull_geometry:
+  pontoon:
+    body: pontoon_left
+    file: rescue_catamaran.hydro.npz
+    shape: horizontal_cylinder
+    radius: 0.125
+    length: 3.5
+    draft: 0.125
+    panel_size: 0.03
+    frequencies: [0.3, 15.0, 40]
 probes:
   left_bow: {at: [1.167, 0.815]}
   left_mid: {at: [0.0, 0.815]}

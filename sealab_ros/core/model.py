@@ -232,6 +232,10 @@ class VesselModel:
                 # A driven body's own dynamics do not matter: its rows stay zero.
                 rows[j] = self._dof_rows(p['body'], dof)[0]
             self.hydro.append((rows, p))
+        # Cummins radiation memory (sealab_ros.hydro): x_r' = A_r x_r + B_r q', mu = C_r x_r.
+        self.radiation = [(rows, p['radiation']) for rows, p in self.hydro
+                          if p.get('radiation') is not None]
+        self.n_radiation_states = sum(fit.n_states for _, fit in self.radiation)
 
         self.mount_names = list(spec.sensor_mounts)
         self.mounts = {}
@@ -320,6 +324,35 @@ class VesselModel:
 
     def state_matrices(self, C=None, K=None):
         """Continuous first-order form x' = A x + B Q for x = [q, q'] and generalised force Q."""
+        if self.n_radiation_states:
+            raise InputError(self.source, 'radiation', 'cummins',
+                             'needs radiation states, which x = [q, q\'] lacks: use '
+                             'cummins_state_matrices() or sealab_ros.hydro.cummins (the '
+                             'stepwise integrators and the plant node do not carry them)')
+        return self._first_order(C, K)
+
+    def cummins_state_matrices(self, C=None, K=None):
+        """x' = A x + B Q for x = [q, q', x_r]: the Cummins equation with fitted memory.
+
+        (M + A_inf) q'' + C q' + K q + R^T mu = Q with mu = C_r x_r, x_r' = A_r x_r + B_r R q'
+        (R: rows of the element's dofs). Without radiation elements it equals state_matrices.
+        """
+        A0, B0 = self._first_order(C, K)
+        n, n_x = self.n, 2 * self.n + self.n_radiation_states
+        A = np.zeros((n_x, n_x))
+        A[:2 * n, :2 * n] = A0
+        B = np.zeros((n_x, n))
+        B[:2 * n] = B0
+        at = 2 * n
+        for rows, fit in self.radiation:
+            m = fit.n_states
+            A[at:at + m, at:at + m] = fit.A
+            A[at:at + m, n:2 * n] = fit.B @ rows
+            A[n:2 * n, at:at + m] = -self.M_inv @ rows.T @ fit.C
+            at += m
+        return A, B
+
+    def _first_order(self, C=None, K=None):
         n = self.n
         C = self.C if C is None else C
         K = self.K if K is None else K

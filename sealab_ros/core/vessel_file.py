@@ -109,6 +109,7 @@ class VesselSpec:
     rigid_joins: tuple = ()
     path: str = ''
     cabin: str = ''
+    hull_geometry: Optional[dict] = None   # validated shapes for the BEM (sealab_ros.hydro)
 
     def body(self, name):
         for body in self.bodies:
@@ -256,7 +257,9 @@ def _set_dotted(raw, dotted, value, source):
 
 _OPTIONAL_FIELDS = {'damping', 'damping_min', 'damping_max', 'stroke_limits', 'end_stop',
                     'speed', 'lift_off', 'stiffness_per_speed_squared', 'damping_per_speed',
-                    'inertia', 'driven'}
+                    'inertia', 'driven',
+                    # hydrodynamics from a BEM cache (sealab_ros.hydro), settable by variants
+                    'coefficients', 'frequency', 'radiation', 'fit_order', 'fit_tolerance'}
 
 
 def _vector(source, field, value, length):
@@ -283,7 +286,7 @@ def _check_keys(mapping, allowed, source, where):
 def _parse(raw, source, variant):
     _check_keys(raw, {'name', 'source', 'description', 'gravity', 'water_density', 'speed',
                       'bodies', 'points', 'probes', 'elements', 'sensor_mounts', 'rigid_joins',
-                      'notes', 'cabin'}, source, '(top level)')
+                      'notes', 'cabin', 'hull_geometry'}, source, '(top level)')
     name = str(_require(raw, 'name', source, '(top level)'))
     gravity = require_positive(source, 'gravity', raw.get('gravity', GRAVITY_DEFAULT), 'm/s^2')
     rho = require_positive(source, 'water_density',
@@ -331,6 +334,8 @@ def _parse(raw, source, variant):
         bodies.append(Body(str(body_name), mass, inertias['roll'], inertias['pitch'], cg,
                            tuple(d for d in DOF_NAMES if d in dofs), driven))
     body_names = {b.name for b in bodies}
+    from sealab_ros.hydro.geometry import parse_hull_geometry   # numpy only, no BEM solver
+    hull_geometry = parse_hull_geometry(raw.get('hull_geometry'), source, body_names, name)
 
     points = {}
     for point_name, spec in (raw.get('points') or {}).items():
@@ -400,7 +405,7 @@ def _parse(raw, source, variant):
                       water_density=rho, speed=speed, bodies=tuple(bodies), points=points,
                       probes=probes, elements=tuple(elements), sensor_mounts=mounts,
                       variant=variant, rigid_joins=tuple(joins), path=str(source),
-                      cabin=cabin)
+                      cabin=cabin, hull_geometry=hull_geometry)
     return spec
 
 
@@ -499,7 +504,8 @@ def _matrix(spec, key, source, where, size, default_zero=True):
 def _parse_hydrodynamics(spec, source, where, points, probes, bodies, speed):
     keys = ('added_mass', 'damping', 'restoring', 'damping_per_speed', 'restoring_per_speed',
             'restoring_per_speed_squared')
-    _check_keys(spec, {'type', 'name', 'body', 'dofs', 'description', *keys}, source, where)
+    _check_keys(spec, {'type', 'name', 'body', 'dofs', 'description', *keys,
+                       *_BEM_FIELDS}, source, where)
     body_name = _require(spec, 'body', source, where)
     body = next((b for b in bodies if b.name == body_name), None)
     if body is None:
@@ -512,11 +518,62 @@ def _parse_hydrodynamics(spec, source, where, points, probes, bodies, speed):
     params = dict(body=body_name, dofs=tuple(dofs))
     for key in keys:
         params[key] = _matrix(spec, key, source, where, size)
+    params['radiation'] = None
+    if 'coefficients' in spec:
+        _bem_coefficients(spec, source, where, params)
     added = params['added_mass']
     if np.any(np.linalg.eigvalsh(0.5 * (added + added.T)) < -1e-12):
         raise InputError(source, f'{where}.added_mass', spec.get('added_mass'),
                          'must be positive semi-definite')
     return params
+
+
+_BEM_FIELDS = ('coefficients', 'frequency', 'radiation', 'fit_order', 'fit_tolerance')
+
+
+def _bem_coefficients(spec, source, where, params):
+    """Added mass and damping from a BEM cache (sealab_ros.hydro), at one frequency or Cummins.
+
+    ``frequency: w`` (rad/s): A(w), B(w) as constant matrices. ``radiation: cummins``: A(inf) in
+    the mass matrix and the radiation memory as a state-space fit (``params['radiation']``); no
+    constant damping from the file.
+    """
+    from sealab_ros.hydro.coefficients import fit_radiation, read_coefficients
+    for key in ('added_mass', 'damping'):
+        if spec.get(key) is not None:   # a variant clears them with null
+            raise InputError(source, f'{where}.{key}', spec[key],
+                             'must not be given with coefficients (the file supplies it)')
+    name = spec['coefficients']
+    if not isinstance(name, str) or not name.endswith('.npz'):
+        raise InputError(source, f'{where}.coefficients', name,
+                         'must be a .npz cache file name, next to the vessel file')
+    path = os.path.join(os.path.dirname(os.path.abspath(source)), name)
+    cache = read_coefficients(path, source=source)
+    cache.index(params['dofs'], source, f'{where}.dofs')
+    has_frequency = spec.get('frequency') is not None
+    radiation = spec.get('radiation', 'constant')
+    if radiation not in ('constant', 'cummins'):
+        raise InputError(source, f'{where}.radiation', radiation, 'must be constant or cummins')
+    if (radiation == 'cummins') == has_frequency:
+        raise InputError(source, f'{where}.frequency', spec.get('frequency'),
+                         'give either frequency (rad/s, constant coefficients) or '
+                         'radiation: cummins, not both and not neither')
+    params['coefficients'] = path
+    if has_frequency:
+        omega = require_positive(source, f'{where}.frequency', spec['frequency'], 'rad/s')
+        params['added_mass'], params['damping'] = cache.at_frequency(
+            omega, params['dofs'], source, f'{where}.frequency')
+        params['frequency'] = omega
+        return
+    order = spec.get('fit_order', 8)
+    if isinstance(order, bool) or not isinstance(order, int) or not 2 <= order <= 20:
+        raise InputError(source, f'{where}.fit_order', order, 'must be an integer 2..20')
+    tolerance = require_range(source, f'{where}.fit_tolerance', spec.get('fit_tolerance', 0.02),
+                              low=1e-4, high=0.5)
+    idx = cache.index(params['dofs'])
+    params['added_mass'] = cache.added_mass_infinite[np.ix_(idx, idx)]
+    params['radiation'] = fit_radiation(cache, params['dofs'], max_order=order,
+                                        tolerance=tolerance)
 
 
 def _parse_foil(spec, source, where, points, probes, bodies, speed):

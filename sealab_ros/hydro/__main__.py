@@ -1,0 +1,66 @@
+"""``python -m sealab_ros.hydro VESSEL [GEOMETRY ...]``: (re)compute a vessel's BEM caches.
+
+Reads the vessel file's ``hull_geometry`` section, solves each geometry with Capytaine (the
+``hydro`` extra) and writes its cache next to the vessel file. Prints one line per frequency and
+a summary of the radiation fit the Cummins option would use.
+"""
+import argparse
+import os
+import sys
+
+from sealab_ros.core.errors import InputError
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='python -m sealab_ros.hydro', description=__doc__)
+    parser.add_argument('vessel', help='shipped vessel name or path to a vessel file')
+    parser.add_argument('geometry', nargs='*', help='geometries to compute (default: all)')
+    parser.add_argument('--output-dir', help='write caches here instead of next to the file')
+    args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except InputError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+
+
+def _run(args):
+    from sealab_ros.core.vessel_file import load_vessel
+    spec = load_vessel(args.vessel)
+    geometries = spec.hull_geometry or {}
+    if not geometries:
+        raise InputError(spec.path, 'hull_geometry', None,
+                         'is needed to compute coefficients (see sealab_ros/hydro/geometry.py)')
+    chosen = args.geometry or sorted(geometries)
+    for name in chosen:
+        if name not in geometries:
+            raise InputError(spec.path, 'geometry', name,
+                             f'must be one of: {", ".join(sorted(geometries))}')
+    from sealab_ros.hydro import bem   # ImportError with the install hint without the extra
+    from sealab_ros.hydro.coefficients import fit_radiation, write_coefficients
+    folder = args.output_dir or os.path.dirname(os.path.abspath(spec.path))
+    for name in chosen:
+        shape = geometries[name]
+        body = spec.body(shape['body'])
+        print(f'{spec.name}: {name} ({shape["shape"]}, body {body.name}), '
+              f'{shape["frequencies"][2]} frequencies {shape["frequencies"][0]:g}..'
+              f'{shape["frequencies"][1]:g} rad/s', flush=True)
+
+        def progress(i, count, omega, seconds):
+            print(f'  [{i:3d}/{count}] omega {omega:7.3f} rad/s  {seconds:7.1f} s', flush=True)
+        coefficients = bem.compute_coefficients(
+            shape, rho=spec.water_density, g=spec.gravity, rotation_height=body.cg[2],
+            progress=progress, name=f'{spec.name}.{name}')
+        path = write_coefficients(os.path.join(folder, shape['file']), coefficients)
+        meta = coefficients.metadata
+        print(f'  mesh {meta["mesh_faces"]} panels + lid {meta["lid_faces"]}, '
+              f'{meta["solve_seconds"]:.1f} s; wrote {path}')
+        fit = fit_radiation(coefficients, [d for d in coefficients.dofs if d in body.dofs])
+        for key, error in fit.errors.items():
+            print(f'  radiation fit {key[0]}-{key[1]}: order {fit.orders[key]}, '
+                  f'rms error {100 * error:.2f} %')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
