@@ -90,6 +90,9 @@ setup(
     package_data={PACKAGE: ['data/**/*']},
     data_files=_data_files(),
     install_requires=['setuptools'],
+    # BEM coefficients (sealab_ros/hydro/bem.py); pins in requirements-hydro.txt. Capytaine 3.0
+    # needs pandas<3, hence pandas 2.3.3 in requirements.txt.
+    extras_require={'hydro': ['capytaine==3.0.0', 'pandas<3']},
     zip_safe=False,
     maintainer='sealab_ros developers',
     maintainer_email='sealab-ros@example.com',

@@ -51,7 +51,7 @@ hull_geometry:
     length: 3.5
     draft: 0.125
     panel_size: 0.03
-    frequencies: [0.3, 15.0, 40]
+    frequencies: [0.3, 20.0, 32]   # pontoon modes of the model: 16.3 and 17.9 rad/s
 probes:
   left_bow: {at: [1.167, 0.815]}
   left_mid: {at: [0.0, 0.815]}
@@ -123,3 +123,42 @@ variants:
   driven_pontoons:
     description: pontoon heave prescribed (measured or reconstructed displacement in)
     drive_bodies: [pontoon_left, pontoon_right]
+  # BEM pontoon coefficients (hull_geometry above, sealab_ros.hydro). The contact strips keep
+  # their hydrostatic stiffness and lose their 90 N s/m: the BEM radiation damping replaces it,
+  # on the absolute pontoon velocity (the sea then excites the pontoons through the strip
+  # springs only; the cached diffraction forces are not an input of this model).
+  bem_frequency:
+    description: >-
+      pontoon added mass and radiation damping of the BEM cache at 0.8 Hz
+      (5.03 rad/s, the wave-impact frequency of section 4)
+    set:
+      elements.added_mass_left.added_mass: null
+      elements.added_mass_left.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_left.frequency: 5.03
+      elements.added_mass_right.added_mass: null
+      elements.added_mass_right.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_right.frequency: 5.03
+      elements.water_left_bow.damping: 0.0
+      elements.water_left_mid.damping: 0.0
+      elements.water_left_stern.damping: 0.0
+      elements.water_right_bow.damping: 0.0
+      elements.water_right_mid.damping: 0.0
+      elements.water_right_stern.damping: 0.0
+  bem_cummins:
+    description: >-
+      pontoon heave with A(inf) and the Cummins radiation memory fitted to
+      the BEM cache (linear runs: sealab_ros.hydro.cummins)
+    set:
+      elements.added_mass_left.added_mass: null
+      elements.added_mass_left.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_left.radiation: cummins
+      elements.added_mass_right.added_mass: null
+      elements.added_mass_right.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_right.radiation: cummins
+      elements.water_left_bow.damping: 0.0
+      elements.water_left_mid.damping: 0.0
+      elements.water_left_stern.damping: 0.0
+      elements.water_right_bow.damping: 0.0
+      elements.water_right_mid.damping: 0.0
+      elements.water_right_stern.damping: 0.0
+

@@ -27,10 +27,13 @@ _CPT_DOF = {'heave': 'Heave', 'roll': 'Roll', 'pitch': 'Pitch'}
 DEFAULT_DIRECTIONS = (0.0, math.pi / 2)     # head (towards +x) and beam (towards +y) seas
 
 
-def hull_mesh(shape):
+def hull_mesh(shape, omega_max=None, g=9.80665):
     """Immersed mesh and interior lid of a validated shape (:mod:`sealab_ros.hydro.geometry`).
 
     The body is centred on the origin in x and y; its keel is ``draft`` below still water.
+    The lid goes as deep as Capytaine's ``lowest_lid_position(omega_max)`` allows (90 % of it):
+    a lid right under the waterline left the pontoon's damping ragged around its first irregular
+    frequency (11.6 rad/s), one at that depth gave smooth curves.
     """
     r, h = shape['radius'], shape['panel_size']
     centre = (0.0, 0.0, r - shape['draft'])
@@ -45,14 +48,18 @@ def hull_mesh(shape):
     else:  # geometry.parse_shape refuses anything else
         raise ValueError(shape['shape'])
     immersed = mesh.immersed_part()
-    # The lid sits just below the waterline (on it, its panels would lie on the free surface).
-    lid = immersed.generate_lid(z=-0.05 * min(shape['draft'], h))
+    omega_max = shape['frequencies'][1] if omega_max is None else omega_max
+    with np.errstate(invalid='ignore'):   # NaN when every depth would do (long waves only)
+        depth = immersed.lowest_lid_position(omega_max, g=g)
+    depth = -0.5 * shape['draft'] if not np.isfinite(depth) else max(depth, -0.5 * shape['draft'])
+    lid = immersed.generate_lid(z=0.9 * depth)
     return immersed, lid
 
 
-def floating_body(shape, dofs=DOF_NAMES, rotation_height=0.0, name='hull'):
+def floating_body(shape, dofs=DOF_NAMES, rotation_height=0.0, name='hull', omega_max=None,
+                  g=9.80665):
     """Capytaine body of a shape with rigid dofs about (0, 0, rotation_height)."""
-    mesh, lid = hull_mesh(shape)
+    mesh, lid = hull_mesh(shape, omega_max, g)
     centre = (0.0, 0.0, float(rotation_height))
     body = cpt.FloatingBody(
         mesh=mesh, lid_mesh=lid, name=name, center_of_mass=centre,
@@ -78,7 +85,7 @@ def compute_coefficients(shape, dofs=DOF_NAMES, rho=1025.0, g=9.80665, rotation_
         first, last, count = shape['frequencies']
         omegas = np.geomspace(first, last, count)
     omegas = np.asarray(omegas, float)
-    body = floating_body(shape, dofs, rotation_height, name)
+    body = floating_body(shape, dofs, rotation_height, name, float(np.max(omegas)), g)
     solver = cpt.BEMSolver()
     labels = [_CPT_DOF[d] for d in dofs]
     common = dict(radiating_dof=labels, rho=[rho], g=[g], water_depth=[np.inf])
