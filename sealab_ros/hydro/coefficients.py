@@ -24,8 +24,9 @@ with the retardation function's transform K(j omega) = B(omega) + j omega (A(ome
 of ships and offshore structures", Modeling, Identification and Control 30(1) 1-15): P has a zero
 at s = 0 (K(0) = 0) and degree n - 1, Q is monic of degree n (relative degree 1, so k(0+) is
 finite), fitted by linearised least squares (Levy 1959) refined by Sanathanan-Koerner iterations
-(1963, weights 1 / |Q_previous(j omega)|^2); unstable roots of Q are reflected into the left
-half-plane and P is refitted for the stable Q. The state-space form x_r' = A_r x_r + B_r q',
+(1963, weights 1 / |Q_previous(j omega)|^2) and a Gauss-Newton (Levenberg-Marquardt) refinement
+of the output error |P/Q - K|; unstable roots of Q are reflected into the left half-plane and P
+is refitted for the stable Q. The state-space form x_r' = A_r x_r + B_r q',
 mu = C_r x_r replaces the convolution.
 """
 import dataclasses
@@ -35,6 +36,7 @@ import os
 
 import numpy as np
 import scipy.interpolate
+import scipy.optimize
 import scipy.signal
 
 from sealab_ros.core.errors import InputError
@@ -78,8 +80,8 @@ class HydroCoefficients:
         if not (math.isfinite(w) and lo <= w <= hi):
             raise InputError(source or self.path, field, omega,
                              f'must lie within the solved range {lo:g}..{hi:g} rad/s')
-        sel = np.ix_(self.index(dofs or self.dofs, source), self.index(dofs or self.dofs,
-                                                                         source))
+        idx = self.index(dofs or self.dofs, source)
+        sel = np.ix_(idx, idx)
         added = scipy.interpolate.make_interp_spline(self.omega, self.added_mass, k=1)(w)
         damping = scipy.interpolate.make_interp_spline(self.omega, self.radiation_damping,
                                                        k=1)(w)
@@ -198,11 +200,12 @@ class RadiationFit:
         return np.array([self.C @ np.linalg.solve(1j * w * eye - self.A, self.B) for w in omega])
 
 
-def _fit_entry(omega, K, order, iterations=30):
-    """Numerator and denominator (highest power first) of P(s)/Q(s) ~ K(j omega).
+def _fit_entry(omega, K, order, previous=None, iterations=30):
+    """P(s)/Q(s) ~ K(j omega): (numerator, denominator) highest power first, and Q normalised.
 
-    Frequency normalised by ``scale`` (s = scale * s_n) and K by its peak for conditioning;
-    the coefficients returned are for the unnormalised s.
+    Frequency normalised by ``scale`` (s = scale * s_n) and K by its peak for conditioning.
+    ``previous`` is the normalised Q of order - 1: starting points with one more real pole
+    (0.5, 2 or 5 times the peak frequency) keep the error from rising with the order.
     """
     scale = float(omega[np.argmax(np.abs(K))])
     peak = float(np.max(np.abs(K)))
@@ -210,43 +213,67 @@ def _fit_entry(omega, K, order, iterations=30):
     k = K / peak
     powers_p = np.arange(1, order)            # P(s) = sum p_i s^i, i = 1..n-1 (P(0) = 0)
     powers_q = np.arange(0, order)            # Q(s) = s^n + sum q_i s^i
+    basis_p = s[:, None] ** powers_p
+
+    def numerator_for(q):
+        """Output-error optimal P for a fixed Q: linear least squares of P/Q on K."""
+        basis = basis_p / np.polyval(q, s)[:, None]
+        return np.linalg.lstsq(np.vstack([basis.real, basis.imag]),
+                               np.concatenate([k.real, k.imag]), rcond=None)[0]
+
+    def residual(theta):
+        den = s ** order + (s[:, None] ** powers_q) @ theta[order - 1:]
+        r = (basis_p @ theta[:order - 1]) / den - k
+        return np.concatenate([r.real, r.imag])
+
     weight = np.ones_like(omega)
     q = None
-    for _ in range(iterations):
-        rows = np.hstack([s[:, None] ** powers_p, -k[:, None] * s[:, None] ** powers_q])
+    for _ in range(iterations):          # Levy, then Sanathanan-Koerner reweighting
+        rows = np.hstack([basis_p, -k[:, None] * s[:, None] ** powers_q])
         rhs = k * s ** order
         W = weight[:, None]
         lhs = np.vstack([(W * rows).real, (W * rows).imag])
         solution = np.linalg.lstsq(lhs, np.concatenate([(weight * rhs).real,
                                                         (weight * rhs).imag]), rcond=None)[0]
         q_new = np.concatenate([[1.0], solution[order - 1:][::-1]])
-        if q is not None and np.allclose(q_new, q, rtol=1e-10, atol=1e-12):
-            q = q_new
-            break
+        converged = q is not None and np.allclose(q_new, q, rtol=1e-10, atol=1e-12)
         q = q_new
+        if converged:
+            break
         weight = 1.0 / np.maximum(np.abs(np.polyval(q, s)), 1e-12)
+    starts = [q]
+    if previous is not None:
+        starts += [np.polymul(previous, [1.0, a]) for a in (0.5, 2.0, 5.0)]
+    best = None
+    for q0 in starts:
+        # Levenberg-Marquardt on the output error |P/Q - K| (the iterative refinement of
+        # Perez & Fossen's identification; the equation error alone stalls for some orders).
+        theta = np.concatenate([numerator_for(q0), q0[1:][::-1]])
+        fit = scipy.optimize.least_squares(residual, theta, method='lm', max_nfev=200 * order)
+        if best is None or fit.cost < best.cost:
+            best = fit
+    q = np.concatenate([[1.0], best.x[order - 1:][::-1]])
     roots = np.roots(q)
     roots = np.where(roots.real > 0, -roots.real + 1j * roots.imag, roots)   # reflect unstable
     q = np.real(np.poly(roots))
-    # P refitted for the stable Q: linear least squares on P(s) ~ K Q(s).
-    target = k * np.polyval(q, s)
-    basis = s[:, None] ** powers_p
-    p_low = np.linalg.lstsq(np.vstack([basis.real, basis.imag]),
-                            np.concatenate([target.real, target.imag]), rcond=None)[0]
-    p = np.concatenate([p_low[::-1], [0.0]])          # highest power first, zero constant
+    p = np.concatenate([numerator_for(q)[::-1], [0.0]])   # highest power first, P(0) = 0
     # Undo the normalisations: P(s/scale) / Q(s/scale), Q made monic again.
     p_s = p * peak / scale ** np.arange(order - 1, -1, -1)
     q_s = q / scale ** np.arange(order, -1, -1)
     lead = q_s[0]
-    return p_s / lead, q_s / lead
+    return p_s / lead, q_s / lead, q
 
 
-def fit_radiation(coefficients, dofs=None, max_order=8, tolerance=0.02, min_order=2):
+def fit_radiation(coefficients, dofs=None, max_order=8, tolerance=0.02, min_order=2,
+                  min_damping_ratio=0.05):
     """State-space radiation memory of ``dofs`` (Perez & Fossen 2009 FDI, see module docstring).
 
     Each entry K_ij with content above 1e-6 of the largest is fitted with the lowest order in
     ``min_order..max_order`` whose relative rms error is below ``tolerance``, else the order
-    with the smallest error. The blocks are stacked into one (A, B, C).
+    with the smallest error. Fits with a pole of damping ratio below ``min_damping_ratio`` are
+    passed over (unless no order avoids one): the memory of a surface-piercing hull decays
+    without resonance, and a nearly undamped pole fits mesh or irregular-frequency ripple and
+    rings on in the time domain. The blocks are stacked into one (A, B, C).
     """
     dofs = tuple(dofs or coefficients.dofs)
     K = coefficients.retardation_transfer(dofs)
@@ -260,16 +287,19 @@ def fit_radiation(coefficients, dofs=None, max_order=8, tolerance=0.02, min_orde
             norm = np.linalg.norm(entry)
             if biggest == 0.0 or np.max(np.abs(entry)) <= 1e-6 * biggest:
                 continue
-            best = None
+            best, previous = None, None
             for order in range(min_order, max_order + 1):
-                num, den = _fit_entry(omega, entry, order)
+                num, den, previous = _fit_entry(omega, entry, order, previous)
                 fitted = np.polyval(num, 1j * omega) / np.polyval(den, 1j * omega)
                 error = float(np.linalg.norm(fitted - entry) / norm)
-                if best is None or error < best[0] - 1e-12:
-                    best = (error, order, num, den)
-                if error <= tolerance:
+                poles = np.roots(den)
+                resonant = bool(np.any(-poles.real < min_damping_ratio * np.abs(poles)))
+                rank = (resonant, error)
+                if best is None or rank < best[0]:
+                    best = (rank, order, num, den)
+                if error <= tolerance and not resonant:
                     break
-            error, order, num, den = best
+            (_, error), order, num, den = best
             a, b, c, dd = scipy.signal.tf2ss(num, den)
             blocks.append((i, j, a, b, c))
             errors[(dofs[i], dofs[j])] = error
