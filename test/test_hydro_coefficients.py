@@ -154,6 +154,31 @@ def test_cummins_forced_response_matches_frequency_domain(omega):
     assert np.abs(measured - from_data).max() <= 0.05 * np.abs(from_data).max()
 
 
+def test_cummins_frequency_response_agrees_with_the_frequency_variant_at_its_frequency():
+    """At 5.03 rad/s the Cummins model with the cached K(j w) is the bem_frequency model."""
+    from sealab_ros.core.linear_analysis import frequency_response as constant_response
+    from sealab_ros.hydro.cummins import frequency_response
+    cummins = build_model('rescue_catamaran:bem_cummins')
+    constant = build_model('rescue_catamaran:bem_frequency')
+    H_data = frequency_response(cummins, [5.03], 'data')[0]
+    H_constant = constant_response(constant, [5.03])[0]
+    assert np.allclose(H_data, H_constant, rtol=1e-9, atol=1e-12 * np.abs(H_constant).max())
+    H_fit = frequency_response(cummins, [5.03])[0]
+    assert np.abs(H_fit - H_data).max() <= 0.05 * np.abs(H_data).max()
+
+
+def test_command_without_the_extra_says_how_to_install(monkeypatch, capsys, tmp_path):
+    import sealab_ros.hydro
+    from sealab_ros.hydro.__main__ import main
+    # As if Capytaine were absent, even after another test imported bem in this session.
+    monkeypatch.setitem(sys.modules, 'capytaine', None)
+    monkeypatch.delitem(sys.modules, 'sealab_ros.hydro.bem', raising=False)
+    monkeypatch.delattr(sealab_ros.hydro, 'bem', raising=False)
+    assert main(['rescue_catamaran', '--output-dir', str(tmp_path)]) == 3
+    assert not os.listdir(tmp_path)
+    assert 'pip install .[hydro]' in capsys.readouterr().err
+
+
 def test_cummins_free_decay_settles():
     model = build_model('rescue_catamaran:bem_cummins')
     j = model.dof_index('pontoon_left.heave')

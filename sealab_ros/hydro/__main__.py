@@ -36,7 +36,11 @@ def _run(args):
         if name not in geometries:
             raise InputError(spec.path, 'geometry', name,
                              f'must be one of: {", ".join(sorted(geometries))}')
-    from sealab_ros.hydro import bem   # ImportError with the install hint without the extra
+    try:
+        from sealab_ros.hydro import bem
+    except ImportError as error:        # the extra is not installed: say how to get it
+        print(f'error: {error}', file=sys.stderr)
+        return 3
     from sealab_ros.hydro.coefficients import fit_radiation, write_coefficients
     folder = args.output_dir or os.path.dirname(os.path.abspath(spec.path))
     for name in chosen:

@@ -76,3 +76,17 @@ def dynamic_stiffness(model, omega, radiation='fit'):
             raise InputError(model.source, 'radiation', radiation, 'must be fit or data')
         Z = Z + 1j * w * rows.T @ transfer @ rows
     return Z
+
+
+def frequency_response(model, omega, radiation='fit'):
+    """Complex dof responses (len(omega), n, n_inputs) per unit input amplitude, with memory.
+
+    The Cummins counterpart of :func:`sealab_ros.core.linear_analysis.frequency_response`, which
+    uses M, C, K only (for a Cummins model: A(inf) and no radiation damping).
+    """
+    omega = np.atleast_1d(np.asarray(omega, float))
+    out = np.empty((len(omega), model.n, model.n_inputs), complex)
+    for j, w in enumerate(omega):
+        out[j] = np.linalg.solve(dynamic_stiffness(model, w, radiation),
+                                 model.E_u + 1j * w * model.E_v)
+    return out
