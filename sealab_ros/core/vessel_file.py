@@ -21,6 +21,11 @@ A vessel is data, not code. A file lists
 Axes follow REP 103 (x forward, y left, z up). Every refused field raises
 :class:`~sealab_ros.core.errors.InputError` naming the file, the field, the value and what is
 allowed.
+
+BEM coefficients (:mod:`sealab_ros.hydro`, docs/hydro.md): ``hull_geometry`` describes hull
+shapes for ``python -m sealab_ros.hydro VESSEL``; a ``hydrodynamics`` element with
+``coefficients: FILE.npz`` (next to the vessel file) takes A and B from that cache, either at
+``frequency`` (rad/s) or as A(inf) plus a fitted radiation memory (``radiation: cummins``).
 """
 import copy
 import dataclasses
