@@ -90,6 +90,11 @@ def test_interpolation_between_solved_frequencies(cache):
                                                + cache.added_mass[i + 1, 0, 0]))
     with pytest.raises(InputError, match='solved range'):
         cache.at_frequency(cache.omega[-1] * 1.5)
+    beam = float(np.pi / 2)
+    h = int(np.argmin(np.abs(cache.wave_direction - beam)))
+    assert np.allclose(cache.excitation_at(cache.omega[i], beam), cache.excitation[i, h])
+    with pytest.raises(InputError, match='solved only for'):
+        cache.excitation_at(cache.omega[i], 0.3)
 
 
 def test_radiation_fit_reproduces_frequency_domain_coefficients(cache):

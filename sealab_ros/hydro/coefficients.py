@@ -184,6 +184,7 @@ class RadiationFit:
     dofs: tuple
     errors: dict
     orders: dict
+    source: str = ''       # the cache file fitted
 
     @property
     def n_states(self):
@@ -315,4 +316,5 @@ def fit_radiation(coefficients, dofs=None, max_order=8, tolerance=0.02, min_orde
         B[at:at + m, j] = b[:, 0]
         C[i, at:at + m] = c[0]
         at += m
-    return RadiationFit(A=A, B=B, C=C, dofs=dofs, errors=errors, orders=orders)
+    return RadiationFit(A=A, B=B, C=C, dofs=dofs, errors=errors, orders=orders,
+                        source=coefficients.path)

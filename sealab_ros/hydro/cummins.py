@@ -13,6 +13,7 @@ import numpy as np
 
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import foh_discretisation
+from sealab_ros.hydro.coefficients import read_coefficients
 
 
 @dataclasses.dataclass
@@ -60,15 +61,13 @@ def dynamic_stiffness(model, omega, radiation='fit'):
     B(omega) + j omega (A(omega) - A_inf), interpolated), which is the frequency-domain
     reference the fit must reproduce.
     """
-    from sealab_ros.hydro.coefficients import read_coefficients
     w = float(omega)
     Z = model.K - w ** 2 * model.M + 1j * w * model.C
-    for (rows, fit), (_, p) in zip(model.radiation, [h for h in model.hydro
-                                                     if h[1].get('radiation') is not None]):
+    for rows, fit in model.radiation:
         if radiation == 'fit':
             transfer = fit.transfer([w])[0]
         elif radiation == 'data':
-            cache = read_coefficients(p['coefficients'])
+            cache = read_coefficients(fit.source)
             added, damping = cache.at_frequency(w, fit.dofs)
             idx = cache.index(fit.dofs)
             transfer = damping + 1j * w * (added - cache.added_mass_infinite[np.ix_(idx, idx)])
