@@ -218,6 +218,8 @@ def _with(raw, element, **fields):
     ({'coefficients': 'rescue_catamaran.yaml', 'frequency': 5.0}, '.npz cache'),
     ({'coefficients': 'rescue_catamaran.hydro.npz', 'frequency': 5.0, 'added_mass': [[1.0]]},
      'must not be given'),
+    ({'added_mass': [[57.0]], 'frequency': 5.0}, 'needs coefficients'),
+    ({'added_mass': [[57.0]], 'radiation': 'cummins'}, 'needs coefficients'),
 ])
 def test_bad_coefficient_fields_are_refused(raw_catamaran, fields, match):
     with pytest.raises(InputError, match=match):

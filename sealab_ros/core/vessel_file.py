@@ -524,8 +524,13 @@ def _parse_hydrodynamics(spec, source, where, points, probes, bodies, speed):
     for key in keys:
         params[key] = _matrix(spec, key, source, where, size)
     params['radiation'] = None
-    if 'coefficients' in spec:
+    if spec.get('coefficients') is not None:
         _bem_coefficients(spec, source, where, params)
+    else:
+        for key in _BEM_FIELDS[1:]:
+            if spec.get(key) is not None:
+                raise InputError(source, f'{where}.{key}', spec[key],
+                                 'needs coefficients: FILE.npz (a BEM cache) on the element')
     added = params['added_mass']
     if np.any(np.linalg.eigvalsh(0.5 * (added + added.T)) < -1e-12):
         raise InputError(source, f'{where}.added_mass', spec.get('added_mass'),
