@@ -184,6 +184,16 @@ def test_command_without_the_extra_says_how_to_install(monkeypatch, capsys, tmp_
     assert 'pip install .[hydro]' in capsys.readouterr().err
 
 
+def test_implausible_coefficients_are_flagged(cache):
+    import dataclasses
+    from sealab_ros.hydro.__main__ import implausible
+    assert implausible(cache) == []
+    damping = cache.radiation_damping.copy()
+    damping[5, 0, 0] = -0.1 * damping[:, 0, 0].max()
+    flagged = implausible(dataclasses.replace(cache, radiation_damping=damping))
+    assert len(flagged) == 1 and 'heave damping < 0' in flagged[0]
+
+
 def test_cummins_free_decay_settles():
     model = build_model('rescue_catamaran:bem_cummins')
     j = model.dof_index('pontoon_left.heave')

@@ -8,6 +8,8 @@ import argparse
 import os
 import sys
 
+import numpy as np
+
 from sealab_ros.core.errors import InputError
 
 
@@ -59,11 +61,33 @@ def _run(args):
         meta = coefficients.metadata
         print(f'  mesh {meta["mesh_faces"]} panels + lid {meta["lid_faces"]}, '
               f'{meta["solve_seconds"]:.1f} s; wrote {path}')
+        for warning in implausible(coefficients):
+            print(f'  warning: {warning}', flush=True)
         fit = fit_radiation(coefficients, [d for d in coefficients.dofs if d in body.dofs])
         for key, error in fit.errors.items():
             print(f'  radiation fit {key[0]}-{key[1]}: order {fit.orders[key]}, '
                   f'rms error {100 * error:.2f} %')
     return 0
+
+
+def implausible(coefficients):
+    """Diagonal added mass or damping below zero: irregular-frequency or mesh trouble.
+
+    Seen with the pontoon at 0.03 m panels and a lid placed for omega_max = 17.5 rad/s: at
+    15.3 rad/s A33 = 2 kg and B33 = -68 N s/m (a 0.022 m mesh gives 70 kg and 66 N s/m).
+    """
+    out = []
+    for j, dof in enumerate(coefficients.dofs):
+        a = coefficients.added_mass[:, j, j]
+        b = coefficients.radiation_damping[:, j, j]
+        scale = max(np.abs(a).max(), 1e-12), max(np.abs(b).max(), 1e-12)
+        for name, values, size in (('added mass', a, scale[0]), ('damping', b, scale[1])):
+            bad = coefficients.omega[values < -1e-3 * size]
+            if len(bad):
+                out.append(f'{dof} {name} < 0 at omega = '
+                           f'{", ".join(f"{w:.3g}" for w in bad)} rad/s: refine the mesh '
+                           f'(panel_size) or change the frequency range (lid depth)')
+    return out
 
 
 if __name__ == '__main__':
