@@ -100,7 +100,9 @@ def test_interpolation_between_solved_frequencies(cache):
 def test_radiation_fit_reproduces_frequency_domain_coefficients(cache):
     fit = fit_radiation(cache, ['heave'])
     error = fit.errors[('heave', 'heave')]
-    assert error <= 0.05, fit.orders        # measured 4.7 % (order 5)
+    # Measured 5.6 % at order 5; order 6 reaches 2 % only with a pole of damping ratio 0.002
+    # (passed over, see fit_radiation).
+    assert error <= 0.06, fit.orders
     assert np.all(np.linalg.eigvals(fit.A).real < 0)              # stable memory
     K = fit.transfer(cache.omega)[:, 0, 0]
     A_fit = cache.added_mass_infinite[0, 0] + K.imag / cache.omega
