@@ -50,7 +50,7 @@ hull_geometry:
     radius: 0.125
     length: 3.5
     draft: 0.125
-    panel_size: 0.022                  # 0.03 gave A, B 8-15 % off above 15 rad/s
+    panel_size: 0.022                  # 0.03: damping 6-16 % low from 13 to 20 rad/s
     frequencies: [0.3, 20.0, 32]   # pontoon modes of the model: 16.3 and 17.9 rad/s
 probes:
   left_bow: {at: [1.167, 0.815]}
