@@ -36,6 +36,22 @@ points:
   pontoon_right_bow: {body: pontoon_right, at: [1.167, -0.815, 0.0]}
   pontoon_right_mid: {body: pontoon_right, at: [0.0, -0.815, 0.0]}
   pontoon_right_stern: {body: pontoon_right, at: [-1.167, -0.815, 0.0]}
+# Pontoon hull for the BEM coefficients (python -m sealab_ros.hydro rescue_catamaran, cached in
+# rescue_catamaran.hydro.npz). Table 1: hull diameter B_h 0.25 m, waterline length L_w 3.5 m,
+# average draft 0.11-0.16 m. Assumed: a circular cylinder with flat ends, half immersed (draft
+# 0.125 m = radius), each pontoon alone (no interaction across the 1.63 m spacing).
+# Displacement check: 1025 * pi 0.125^2 / 2 * 3.5 = 88 kg per pontoon, 176 kg in all (Table 1:
+# 150-220 kg).
+hull_geometry:
+  pontoon:
+    body: pontoon_left
+    file: rescue_catamaran.hydro.npz
+    shape: horizontal_cylinder
+    radius: 0.125
+    length: 3.5
+    draft: 0.125
+    panel_size: 0.022                  # 0.03: damping 6-16 % low from 13 to 20 rad/s
+    frequencies: [0.3, 20.0, 32]   # pontoon modes of the model: 16.3 and 17.9 rad/s
 probes:
   left_bow: {at: [1.167, 0.815]}
   left_mid: {at: [0.0, 0.815]}
@@ -159,3 +175,42 @@ variants:
       spherical joint")
     spherical_joins: []
     rigid_joins: [{body: front_arch, to: platform}]
+  # BEM pontoon coefficients (hull_geometry above, sealab_ros.hydro). The contact strips keep
+  # their hydrostatic stiffness and lose their 90 N s/m: the BEM radiation damping replaces it,
+  # on the absolute pontoon velocity (the sea then excites the pontoons through the strip
+  # springs only; the cached diffraction forces are not an input of this model).
+  bem_frequency:
+    description: >-
+      pontoon added mass and radiation damping of the BEM cache at 0.8 Hz
+      (5.03 rad/s, the wave-impact frequency of section 4)
+    set:
+      elements.added_mass_left.added_mass: null
+      elements.added_mass_left.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_left.frequency: 5.03
+      elements.added_mass_right.added_mass: null
+      elements.added_mass_right.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_right.frequency: 5.03
+      elements.water_left_bow.damping: 0.0
+      elements.water_left_mid.damping: 0.0
+      elements.water_left_stern.damping: 0.0
+      elements.water_right_bow.damping: 0.0
+      elements.water_right_mid.damping: 0.0
+      elements.water_right_stern.damping: 0.0
+  bem_cummins:
+    description: >-
+      pontoon heave with A(inf) and the Cummins radiation memory fitted to
+      the BEM cache (linear runs: sealab_ros.hydro.cummins)
+    set:
+      elements.added_mass_left.added_mass: null
+      elements.added_mass_left.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_left.radiation: cummins
+      elements.added_mass_right.added_mass: null
+      elements.added_mass_right.coefficients: rescue_catamaran.hydro.npz
+      elements.added_mass_right.radiation: cummins
+      elements.water_left_bow.damping: 0.0
+      elements.water_left_mid.damping: 0.0
+      elements.water_left_stern.damping: 0.0
+      elements.water_right_bow.damping: 0.0
+      elements.water_right_mid.damping: 0.0
+      elements.water_right_stern.damping: 0.0
+
