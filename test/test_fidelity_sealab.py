@@ -14,10 +14,11 @@ SPEC = load_vessel(sealab.VESSEL)
 
 
 # Stiffer suspensions at 50 m/s have no static trim with the skids wet (the foils' lift would
-# hold them above the water), so the varied set-ups stop at 25 m/s.
+# hold them above the water), so the varied set-ups stop at 25 m/s; below about 25 kN/m at
+# 25 m/s the first hull strip is wet at trim too (the paper's model has the skids only).
 @pytest.mark.parametrize('speed, stiffness, damping',
                          [(s, None, None) for s in sealab.EIGEN_SPEEDS]
-                         + [(12.5, 120e3, 12e3), (25.0, 20e3, 2e3), (25.0, 120e3, 18e3)])
+                         + [(12.5, 120e3, 12e3), (25.0, 30e3, 3e3), (25.0, 120e3, 18e3)])
 def test_paper_assembly_has_the_core_models_roots(speed, stiffness, damping):
     overrides = sealab.suspension_overrides(stiffness=stiffness, damping=damping)
     model = build_model(sealab.VESSEL, speed=speed, overrides=overrides)

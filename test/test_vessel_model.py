@@ -278,3 +278,28 @@ def test_unsupported_body_refused(tmp_path):
     raw = copy.deepcopy(base_excited_oscillator())
     raw['elements'] = []
     refused(tmp_path, raw, 'restoring', 'mass.heave')
+
+
+def test_static_equilibrium_is_consistent_with_its_wet_contacts_or_refused():
+    """Hydrofoil moved ahead (the SEALAB divergence scan): the active-set iteration used to
+    stop on a cycle with a skid 1.4 mm under water counted dry. Every answer is now either
+    consistent (wet contacts immersed, dry ones clear) or a refusal: past the boundary the
+    trim lift leaves no equilibrium (the energy has no minimum)."""
+    import dataclasses
+    from sealab_ros.core.vessel_file import load_vessel
+    spec = load_vessel('sealab_three_wing')
+    point = spec.points['hydrofoil_ac']
+    outcomes = []
+    for x in (-0.30, 0.0, 0.15, 0.30, 0.35):
+        moved = dataclasses.replace(spec, points={**spec.points, 'hydrofoil_ac': dataclasses.replace(
+            point, at=(x,) + tuple(point.at[1:]))})
+        try:
+            model = VesselModel(moved, speed=25.0)
+        except InputError as error:
+            assert 'no equilibrium' in str(error) or 'restoring' in str(error)
+            outcomes.append('refused')
+            continue
+        lift, wet, imm = model.con_lift_off, model.con_active, model.con_immersion
+        assert not np.any(lift & wet & (imm <= 0.0)) and not np.any(lift & ~wet & (imm > 0.0))
+        outcomes.append('consistent')
+    assert outcomes[0] == 'consistent' and outcomes[-1] == 'refused', outcomes

@@ -22,6 +22,7 @@ the contact elements lift off when their total force (preload + dynamic) would p
 static deflections are reported (:attr:`VesselModel.static_deflection`).
 """
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -30,6 +31,8 @@ from sealab_ros.core.errors import InputError
 from sealab_ros.core.vessel_file import DOF_NAMES, GROUND, load_vessel
 
 DOF_INDEX = {name: i for i, name in enumerate(DOF_NAMES)}
+MAX_STATIC_DISPLACEMENT = 1e3    # m or rad: beyond it the energy has no minimum
+MAX_ENUMERATED_CONTACTS = 14     # lift-off contacts whose wet sets are all tried (2^14 solves)
 
 
 @dataclasses.dataclass
@@ -395,8 +398,10 @@ class VesselModel:
         """Static equilibrium under gravity and foil trim lift, with contacts that can lift off.
 
         Active-set iteration: a lift-off contact that would pull is dropped, a dropped one whose
-        point is under water again is restored, until the set repeats. Contacts are linear
-        springs ``k * (draft - w)`` on the immersion of their point.
+        point is under water again is restored, until the set wet at the solution is the set
+        solved for. Contacts are linear springs ``k * (draft - w)`` on the immersion of their
+        point. Where that iteration cycles or meets a set with no restoring, the equilibrium is
+        the minimum of the (convex) potential energy instead.
         """
         n = self.n
         weight = np.zeros(n)
@@ -409,29 +414,51 @@ class VesselModel:
             weight += self.foil_qs[i] * self.reference_speed ** 2 * self.foil_cl0[i] \
                 * self.foil_G[i]
         k_con = self.con_k0 + self.con_k_u2 * self.reference_speed ** 2
-        active = np.ones(len(self.contact_names), bool)
-        seen = set()
-        while True:
-            _, K_c, _, _ = self.contact_matrices(active)
-            K = self._K_base + K_c
-            load = weight + self.con_G.T @ (k_con * self.con_draft * active)
+        lift = self.con_lift_off
+        draft, G = self.con_draft, self.con_G
+
+        def singular_error(K):
+            free = [self.dof_labels[i] for i in range(n) if abs(K[i, i]) < 1e-12]
+            return InputError(self.source, 'restoring', free or self.dof_labels,
+                              'every free dof needs restoring stiffness (a spring, a wet '
+                              'contact or a hydrostatic term) for a static equilibrium')
+
+        def stiffness(active):
+            return self._K_base + self.contact_matrices(active)[1]
+
+        def newton_point(active):
+            """The equilibrium if exactly ``active`` were wet; None where that is singular."""
+            K = stiffness(active)
             try:
                 cond = np.linalg.cond(K)
             except np.linalg.LinAlgError:  # SVD did not converge: as singular as it gets
                 cond = math.inf
             if not np.isfinite(cond) or cond > 1e12:
-                free = [self.dof_labels[i] for i in range(n) if abs(K[i, i]) < 1e-12]
-                raise InputError(self.source, 'restoring', free or self.dof_labels,
-                                 'every free dof needs restoring stiffness (a spring, a wet '
-                                 'contact or a hydrostatic term) for a static equilibrium')
-            q_eq = np.linalg.solve(K, load)
-            immersion = self.con_draft - self.con_G @ q_eq
-            wanted = np.where(self.con_lift_off, immersion > 0.0, True)
-            key = wanted.tobytes()
-            if np.array_equal(wanted, active) or key in seen:
-                break
+                return None
+            return np.linalg.solve(K, weight + G.T @ (k_con * draft * active))
+
+        def wet_at(q):
+            return np.where(lift, draft - G @ q > 0.0, True)
+
+        if newton_point(np.ones_like(lift)) is None:
+            raise singular_error(stiffness(np.ones_like(lift)))   # not even with every contact
+        # Active-set iteration: drop a lift-off contact that would pull, restore one under
+        # water, until the set wet at the solution is the set solved for.
+        active = np.ones_like(lift)
+        q_eq = newton_point(active)
+        seen = set()
+        while not np.array_equal(wet_at(q_eq), active):
             seen.add(active.tobytes())
-            active = wanted
+            active = wet_at(q_eq)
+            point = newton_point(active)
+            if point is None or active.tobytes() in seen:
+                # A cycle, or a set that leaves a dof without restoring: the equilibrium is the
+                # minimum of the (convex) potential energy, found another way.
+                q_eq = self._static_minimum(weight, k_con, q_eq, newton_point, wet_at)
+                active = wet_at(q_eq)
+                break
+            q_eq = point
+        immersion = draft - G @ q_eq
         self.con_active = active
         self.static_displacement = q_eq
         self.con_immersion = immersion
@@ -448,6 +475,58 @@ class VesselModel:
                                   zip(self.suspension_names, self.sus_static_deflection)}
         self.static_contact_load = {name: float(p) for name, p in
                                     zip(self.contact_names, self.con_preload)}
+
+    def _static_minimum(self, weight, k_con, q0, newton_point, wet_at):
+        """The static equilibrium where the active-set iteration fails: the minimum of the
+        potential energy V(q) = 1/2 q^T K q - w^T q + sum 1/2 k max(d - G q, 0)^2 (convex).
+
+        Up to MAX_ENUMERATED_CONTACTS lift-off contacts, every wet set is solved and the one
+        consistent with its own solution is taken (the lowest V if several touch the surface);
+        beyond, a QP in (q, s), s >= max(d - G q, 0) the counted immersions (scipy SLSQP). No
+        minimum (the trim lift would carry the craft out of the water) is an InputError.
+        """
+        lift, draft, G = self.con_lift_off, self.con_draft, self.con_G
+
+        def energy(q):
+            immersion = draft - G @ q
+            wet = np.where(lift, np.maximum(immersion, 0.0), immersion)
+            return 0.5 * q @ self._K_base @ q - weight @ q + 0.5 * np.sum(k_con * wet ** 2)
+
+        refusal = InputError(self.source, 'static equilibrium', 'none',
+                             "gravity and the foils' trim lift have no equilibrium: with the "
+                             'contacts that lift off dry, some dof has no restoring stiffness '
+                             '(the craft would leave the water)')
+        n_l = int(lift.sum())
+        if n_l <= MAX_ENUMERATED_CONTACTS:
+            best = None
+            for bits in itertools.product((False, True), repeat=n_l):
+                active = ~lift
+                active[lift] = bits
+                q = newton_point(active)
+                if q is not None and np.array_equal(wet_at(q), active) and (
+                        best is None or energy(q) < energy(best)):
+                    best = q
+            if best is None:
+                raise refusal
+            return best
+        import scipy.optimize
+        n, fixed = self.n, ~lift
+        K_f = self._K_base + self.contact_matrices(fixed)[1]
+        b_f = weight + G.T @ (k_con * draft * fixed)
+        G_l, d_l, k_l = G[lift], draft[lift], k_con[lift]
+        constraint = {'type': 'ineq', 'fun': lambda z: z[n:] + G_l @ z[:n] - d_l,
+                      'jac': lambda z: np.hstack([G_l, np.eye(n_l)])}
+        with np.errstate(over='ignore', invalid='ignore'):
+            result = scipy.optimize.minimize(
+                lambda z: 0.5 * z[:n] @ K_f @ z[:n] - b_f @ z[:n] + 0.5 * np.sum(k_l * z[n:] ** 2),
+                np.concatenate([q0, np.maximum(d_l - G_l @ q0, 0.0)]),
+                jac=lambda z: np.concatenate([K_f @ z[:n] - b_f, k_l * z[n:]]),
+                method='SLSQP', constraints=[constraint],
+                bounds=[(None, None)] * n + [(0.0, None)] * n_l,
+                options={'ftol': 1e-14, 'maxiter': 1000})
+        if not result.success or not np.all(np.abs(result.x[:n]) < MAX_STATIC_DISPLACEMENT):
+            raise refusal
+        return result.x[:n]
 
     # ----------------------------------------------------------------- properties
     @property
