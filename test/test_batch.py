@@ -213,3 +213,29 @@ def test_controller_gain_sweep_runs_closed_loop_like_closed_loop_module():
                         output_every=scenario.output_every)
     expected = batch.flatten_summary(run_summary.summarise(result, scenario))
     assert frame['rms_vertical_accel_g'].iloc[1] == expected['rms_vertical_accel_g']
+
+
+@pytest.mark.parametrize('engine, record', [('spectral', {}), ('recursion', {'duration': 20.0})])
+def test_earth_fixed_probes_batch_equals_simulate(engine, record):
+    """Probes whose rate is the surface's own vertical velocity (the Fridsma strips'
+    convention): both engines still equal the graph's path, and the rate differs from the
+    encounter rate the default probes carry."""
+    # Under way (2 m/s), where the encounter and the wave frequency differ.
+    sweep = batch.parse_sweep({**SHORT, **record, 'parameters': {'hs': [0.08], 'speed': [2.0]}},
+                              source='test sweep')
+    plain = batch.point_scenario(sweep, {'hs': 0.08, 'speed': 2.0})
+    names = plain.model().probe_names
+    scenario = dataclasses.replace(plain, vessel_overrides={
+        **(plain.vessel_overrides or {}), **{f'probes.{p}.rate': 'earth_fixed' for p in names}})
+    model = scenario.model()
+    assert model.probe_earth_fixed.all()
+    seeds = [21, 22]
+    results = batch.simulate_realisations(scenario, seeds, engine=engine)
+    for ours, ref in zip(results, reference_runs(scenario, seeds)):
+        assert ours.solver.endswith('-batch')
+        for field in ('input_rates', 'q', 'a'):
+            mine, theirs = getattr(ours, field), getattr(ref, field)
+            assert np.abs(mine - theirs).max() <= 1e-12 * np.abs(theirs).max(), field
+    encounter = reference_runs(plain, seeds[:1])[0]
+    assert np.abs(encounter.input_rates - results[0].input_rates).max() > \
+        0.01 * np.abs(encounter.input_rates).max()

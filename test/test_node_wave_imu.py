@@ -149,9 +149,12 @@ def test_probe_effort_is_the_earth_fixed_velocity_of_the_ramped_surface(name):
         return
     ramped = t < scenario.ramp_time
     assert np.array_equal(vertical[~ramped], field.vertical_velocity[~ramped])
-    # Outside the ramp the probe, moving at U, sees the earth-fixed rate plus U times the slope.
-    seen = vertical + model.reference_speed * field.slope_x
+    # Outside the ramp a probe moving at U sees the earth-fixed rate plus U times the slope,
+    # and an earth_fixed probe (the Fridsma strips) carries the earth-fixed rate itself.
+    seen = vertical + np.where(model.probe_earth_fixed, 0.0,
+                               model.reference_speed * field.slope_x)
     assert np.allclose(seen[~ramped], rate[~ramped], rtol=0.0, atol=1e-9)
+    assert model.probe_earth_fixed.any() == (name == 'fridsma_regular_head')
     assert vertical[0].tolist() == [0.0] * model.n_probes  # starts from a flat sea at rest
 
 

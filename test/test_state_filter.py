@@ -152,7 +152,7 @@ NEES_STATUS = {
                          'and the sensor-error states absorb the contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 5.51 below [7.90, 8.10] (6351 independent): the hull and cabin '
+    'fridsma_cabin': 'NIS 5.54 below [7.90, 8.10] (6293 independent): the hull and cabin '
                      'accelerometer innovations are smaller than S (sea-force process noise)',
     'rescue_catamaran': 'NIS 4.52 below [6.92, 7.08]: the pontoon accelerometers read y^2/S '
                         '0.1; the one-step process noise they see, H Q H^T = 1.2e-4 (m/s^2)^2 '

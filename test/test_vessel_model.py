@@ -205,7 +205,10 @@ def test_rao_is_consistent_with_time_domain():
     x = model.probe_xy[:, 0]
     phase = -k * x * np.cos(np.pi)
     u = a * np.cos(omega_e[0] * t[:, None] + phase[None, :])
-    ud = -a * omega_e[0] * np.sin(omega_e[0] * t[:, None] + phase[None, :])
+    # The strips' rate input is the surface's own vertical velocity (earth_fixed probes).
+    rate = np.where(model.probe_earth_fixed, wave_omega, omega_e[0])
+    assert model.probe_earth_fixed.all()
+    ud = -a * rate[None, :] * np.sin(omega_e[0] * t[:, None] + phase[None, :])
     result = simulate(model, t, u, ud)
     steady = t > 20.0
     heave = result.dof('cabin.heave')[steady]

@@ -33,12 +33,14 @@ points:
   keel_3: {body: hull, at: [-0.015, 0.0, -0.0882]}
   keel_4: {body: hull, at: [-0.255, 0.0, -0.0882]}
   keel_5: {body: hull, at: [-0.495, 0.0, -0.0882]}
+# The strips' damping acts on the surface's own (earth-fixed) vertical velocity, the planing
+# strip convention the strip coefficients were fitted with (sealab_ros/fidelity/fridsma.py).
 probes:
-  strip_1: {at: [0.465, 0.0]}
-  strip_2: {at: [0.225, 0.0]}
-  strip_3: {at: [-0.015, 0.0]}
-  strip_4: {at: [-0.255, 0.0]}
-  strip_5: {at: [-0.495, 0.0]}
+  strip_1: {at: [0.465, 0.0], rate: earth_fixed}
+  strip_2: {at: [0.225, 0.0], rate: earth_fixed}
+  strip_3: {at: [-0.015, 0.0], rate: earth_fixed}
+  strip_4: {at: [-0.255, 0.0], rate: earth_fixed}
+  strip_5: {at: [-0.495, 0.0], rate: earth_fixed}
 sensor_mounts:
   cabin_imu: {body: cabin, at: [0.0, 0.0, 0.4243]}
   hull_imu: {body: hull, at: [0.0, 0.0, 0.0]}

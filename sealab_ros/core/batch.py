@@ -482,7 +482,8 @@ def _simulate_recursion_batch(scenario, model, integrator, pairs, seeds, block=M
     ensemble = _ensemble_inputs(scenario, model, seeds)
     px, py = model.probe_xy[:, 0], model.probe_xy[:, 1]
     elevation, rate = waves.synthesize_ensemble(ensemble, px, py, n_t * dt, dt,
-                                                speed=model.reference_speed)
+                                                speed=model.reference_speed,
+                                                earth_fixed=model.probe_earth_fixed)
     ramp, ramp_rate = scenario_mod.startup_ramp(t, scenario.ramp_time)
     n_r, n_in, n = len(seeds), model.n_inputs, model.n
     every = scenario.output_every
@@ -625,7 +626,9 @@ def _simulate_spectral_batch(scenario, model, integrator, pairs, seeds):
     w = ensemble.amplitude * np.exp(1j * ensemble.phases)                    # (R, M)
     U_unit = np.zeros((n_in, omega_e.size), complex)
     U_unit[:n_p] = np.exp(1j * delta)                       # probe elevation per unit w
-    Ud_unit = U_unit * (1j * omega_e)
+    Ud_unit = np.zeros_like(U_unit)
+    Ud_unit[:n_p] = U_unit[:n_p] * waves.rate_factor(ensemble, omega_e, model.probe_earth_fixed,
+                                                     n_p)
     # Complex operands on both sides: numpy's real-by-complex matmul skips BLAS.
     Q_unit = model.E_u.astype(complex) @ U_unit + model.E_v.astype(complex) @ Ud_unit
     lam, V, V_inv = integrator._modal_form()[:3]

@@ -71,8 +71,9 @@ def regular_wave_rao(model, wave_omega, heading=np.pi, gravity=G_DEFAULT):
     """Dof RAOs (len(wave_omega), n) per unit wave amplitude, and the encounter frequencies.
 
     Deep water, a probe at (x, y) sees eta = Re(exp(i (w_e t - k (x cos b + y sin b)))); the
-    response is evaluated at |w_e| (the sign of w_e only conjugates the phase). Driven-dof
-    inputs are held at zero.
+    response is evaluated at |w_e| (the sign of w_e only conjugates the phase). A probe's rate
+    input is i w_e eta, or i w eta for an ``earth_fixed`` probe (the surface's own vertical
+    velocity; times sign(w_e) in the conjugated form). Driven-dof inputs are held at zero.
     """
     wave_omega = np.atleast_1d(np.asarray(wave_omega, float))
     if np.any(wave_omega <= 0):
@@ -88,8 +89,11 @@ def regular_wave_rao(model, wave_omega, heading=np.pi, gravity=G_DEFAULT):
             phase = np.conj(phase)
         u = np.zeros(model.n_inputs, complex)
         u[:model.n_probes] = phase
-        H = frequency_response(model, [we])[0]
-        rao[j] = H @ u
+        ud = 1j * we * u
+        ud[:model.n_probes] = np.where(model.probe_earth_fixed,
+                                       1j * np.sign(omega_e[j]) * wave_omega[j], 1j * we) * phase
+        dynamic = model.K - we ** 2 * model.M + 1j * we * model.C
+        rao[j] = np.linalg.solve(dynamic, model.E_u @ u + model.E_v @ ud)
     return rao, omega_e
 
 

@@ -123,6 +123,8 @@ class VesselModel:
         self.n_probes = len(spec.probes)
         self.probe_names = list(spec.probes)
         self.probe_xy = np.array([spec.probes[p].at for p in self.probe_names]).reshape(-1, 2)
+        self.probe_earth_fixed = np.array([spec.probes[p].rate == 'earth_fixed'
+                                           for p in self.probe_names], bool)
         if self.n == 0:
             raise InputError(self.source, 'bodies', [b.name for b in spec.bodies],
                              'must leave at least one free (not driven) dof')

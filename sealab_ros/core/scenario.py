@@ -271,8 +271,9 @@ def sea_record(scenario, model, t=None):
         field = waves.evaluate(components, t, px, py, speed=model.reference_speed)
     ramp = startup_ramp(t, scenario.ramp_time)
     u[:, :model.n_probes] = field.elevation * ramp[0][:, None]
-    ud[:, :model.n_probes] = (field.elevation_rate * ramp[0][:, None]
-                              + field.elevation * ramp[1][:, None])
+    # Each probe's rate by its vessel-file convention: encounter (moving probe) or earth-fixed.
+    rate = np.where(model.probe_earth_fixed, field.vertical_velocity, field.elevation_rate)
+    ud[:, :model.n_probes] = rate * ramp[0][:, None] + field.elevation * ramp[1][:, None]
     return t, u, ud, field
 
 

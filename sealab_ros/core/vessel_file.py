@@ -7,7 +7,10 @@ A vessel is data, not code. A file lists
   heave, roll, pitch; small motions about static equilibrium). ``driven: true`` makes a body's
   motion an input (e.g. measured pontoon displacement) instead of a state.
 - ``points``: named attachment points ``{body: NAME, at: [x, y, z]}`` in the vessel frame.
-- ``probes``: hull-fixed points where the sea is sampled, ``{at: [x, y]}``.
+- ``probes``: hull-fixed points where the sea is sampled, ``{at: [x, y]}``; ``rate`` is the
+  elevation rate the probe's inputs carry: ``encounter`` (default: d eta/dt as the moving probe
+  sees it, omega_e) or ``earth_fixed`` (the surface's own vertical velocity, omega; the
+  planing-strip convention the Fridsma hull was fitted with).
 - ``elements``: force elements, each with a ``type`` and a unique ``name``:
   ``suspension`` (spring-damper between two points, stroke limits with an end stop, semi-active
   damping between ``damping_min`` and ``damping_max``), ``water_contact`` (spring-damper between a
@@ -45,6 +48,7 @@ from sealab_ros.core.errors import InputError, require_positive, require_range
 
 DOF_NAMES = ('heave', 'roll', 'pitch')
 ELEMENT_TYPES = ('suspension', 'water_contact', 'hydrodynamics', 'foil')
+PROBE_RATES = ('encounter', 'earth_fixed')
 GRAVITY_DEFAULT = 9.80665
 WATER_DENSITY_DEFAULT = 1025.0
 AIR_DENSITY_DEFAULT = 1.225
@@ -91,6 +95,8 @@ class Point:
 class Probe:
     name: str
     at: tuple
+    rate: str = 'encounter'     # input rate: 'encounter' (d eta/dt at the moving probe) or
+    #                             'earth_fixed' (the surface's own vertical velocity)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,7 +292,7 @@ def _set_dotted(raw, dotted, value, source):
 
 _OPTIONAL_FIELDS = {'damping', 'damping_min', 'damping_max', 'stroke_limits', 'end_stop',
                     'speed', 'lift_off', 'stiffness_per_speed_squared', 'damping_per_speed',
-                    'inertia', 'driven',
+                    'inertia', 'driven', 'rate',       # rate: a probe's input-rate convention
                     # hydrodynamics from a BEM cache (sealab_ros.hydro), settable by variants
                     'coefficients', 'frequency', 'radiation', 'fit_order', 'fit_tolerance'}
 
@@ -381,8 +387,12 @@ def _parse(raw, source, variant):
     probes = {}
     for probe_name, spec in (raw.get('probes') or {}).items():
         where = f'probes.{probe_name}'
+        _check_keys(spec, {'at', 'rate', 'description'}, source, where)
+        rate = spec.get('rate', 'encounter')
+        if rate not in PROBE_RATES:
+            raise InputError(source, f'{where}.rate', rate, f'must be one of {PROBE_RATES}')
         probes[str(probe_name)] = Probe(str(probe_name), _vector(
-            source, f'{where}.at', _require(spec, 'at', source, where), 2))
+            source, f'{where}.at', _require(spec, 'at', source, where), 2), rate)
     mounts = {}
     for mount_name, spec in (raw.get('sensor_mounts') or {}).items():
         where = f'sensor_mounts.{mount_name}'

@@ -1035,12 +1035,13 @@ def synthesize(components, probe_x, probe_y, duration, dt, speed=0.0):
     return WaveField(t, **fields)
 
 
-def synthesize_ensemble(ensemble, probe_x, probe_y, duration, dt, speed=0.0):
+def synthesize_ensemble(ensemble, probe_x, probe_y, duration, dt, speed=0.0, earth_fixed=None):
     """Elevation and elevation rate of every realisation of a :class:`SeaEnsemble`, by FFT.
 
     Returns ``(elevation, elevation_rate)``, each (R, n_probes, n) with time last; row ``i``
     equals ``synthesize(ensemble.components(i), ...)``'s fields (transposed), computed the same
-    way, without the three fields a vessel's inputs do not need.
+    way, without the three fields a vessel's inputs do not need. Where ``earth_fixed`` (one bool
+    per probe) is true the rate is the surface's own vertical velocity (``vertical_velocity``).
     """
     source = 'synthesize_ensemble'
     if not isinstance(ensemble, SeaEnsemble):
@@ -1050,7 +1051,15 @@ def synthesize_ensemble(ensemble, probe_x, probe_y, duration, dt, speed=0.0):
     speed = require_range(source, 'speed', speed, unit='m/s')
     kc, ks, delta, omega_e, flip, index = _fft_grid(source, ensemble, px, py, n, dt, speed)
     z = ensemble.amplitude * np.exp(1j * (ensemble.phases[:, None, :] + delta))   # (R, P, M)
-    return grid_sum(z, index, flip, n), grid_sum(z * (1j * omega_e), index, flip, n)
+    return grid_sum(z, index, flip, n), grid_sum(z * rate_factor(ensemble, omega_e, earth_fixed,
+                                                                 len(px)), index, flip, n)
+
+
+def rate_factor(components, omega_e, earth_fixed, n_probes):
+    """(P, M) factor from elevation to its rate per probe: i omega_e (a probe moving with the
+    vessel) or, where ``earth_fixed``, i omega (the surface's own vertical velocity)."""
+    fixed = np.zeros(n_probes, bool) if earth_fixed is None else np.asarray(earth_fixed, bool)
+    return 1j * np.where(fixed[:, None], components.omega[None, :], omega_e[None, :])
 
 
 def grid_sum(coefficients, index, flip, n):
