@@ -294,8 +294,8 @@ def test_static_equilibrium_is_consistent_with_its_wet_contacts_or_refused():
     point = spec.points['hydrofoil_ac']
     outcomes = []
     for x in (-0.30, 0.0, 0.15, 0.30, 0.35):
-        moved = dataclasses.replace(spec, points={**spec.points, 'hydrofoil_ac': dataclasses.replace(
-            point, at=(x,) + tuple(point.at[1:]))})
+        foil = dataclasses.replace(point, at=(x,) + tuple(point.at[1:]))
+        moved = dataclasses.replace(spec, points={**spec.points, 'hydrofoil_ac': foil})
         try:
             model = VesselModel(moved, speed=25.0)
         except InputError as error:
