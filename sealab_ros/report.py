@@ -63,6 +63,7 @@ from sealab_ros.bag.reader import Columns, open_bag
 from sealab_ros.core import seakeeping, waves
 from sealab_ros.core.displacement import accel_to_displacement
 from sealab_ros.core.errors import InputError
+from sealab_ros.core.figures import pyplot
 from sealab_ros.core.scenario import load_scenario, parse_scenario
 
 RAD2DEG = 180.0 / math.pi
@@ -1291,12 +1292,6 @@ def reductions(baseline, analysis):
 # figures (PNG)
 # =============================================================================================
 
-def _plt():
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    return plt
-
 
 def _save(fig, path, skipped=None):
     """Shade the skipped start, fixed margins (tight_layout measures every tick label: the
@@ -1346,7 +1341,7 @@ def _prefix(runs, run):
 
 def plot_motions(runs, path, skipped=None):
     """Heave and roll/pitch of every body, all runs overlaid."""
-    plt = _plt()
+    plt = pyplot()
     bodies = []
     for run in runs:
         for body in run.bodies:
@@ -1380,7 +1375,7 @@ def plot_motions(runs, path, skipped=None):
 
 
 def plot_cabin(runs, path, skipped=None):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(12, 7.5), sharex=True)
     for run in runs:
         acc, odom = run.accel[run.cabin], run.bodies[run.cabin]
@@ -1404,7 +1399,7 @@ def plot_cabin(runs, path, skipped=None):
 
 
 def plot_suspension(runs, path, skipped=None):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(12, 7.5), sharex=True)
     drawn = False
     for run in runs:
@@ -1443,7 +1438,7 @@ def plot_displacement(run, analysis, path):
     entries = [(m, e) for m, e in analysis['displacement'].items() if '_plot' in e]
     if not entries:
         return False
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(entries), 1, figsize=(12, 2.4 * len(entries) + 1),
                              sharex=True, squeeze=False)
     for ax, (mount, entry) in zip(axes[:, 0], entries):
@@ -1465,7 +1460,7 @@ def plot_displacement(run, analysis, path):
 
 def plot_rao(rows, path):
     """Heave and pitch RAO against wavelength, one line per vessel."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     vessels = []
     for r in rows:

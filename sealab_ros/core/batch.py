@@ -899,9 +899,8 @@ def point_statistics(frame, sweep, metric):
 def plot_sweep(frame, sweep, out_dir, metrics=None):
     """PNG per (metric, swept parameter): mean against the parameter with its confidence band;
     one line per combination of the other parameters (up to 6, else averaged over them)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from sealab_ros.core.figures import pyplot
+    plt = pyplot()
     import scipy.stats
     paths = []
     metrics = list(metrics or sweep.metrics)

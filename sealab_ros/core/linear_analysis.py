@@ -58,13 +58,18 @@ def is_stable(model):
 def frequency_response(model, omega, C=None, K=None):
     """Complex dof responses (len(omega), n, n_inputs) per unit input amplitude."""
     omega = np.atleast_1d(np.asarray(omega, float))
-    C = model.C if C is None else C
-    K = model.K if K is None else K
     out = np.empty((len(omega), model.n, model.n_inputs), complex)
     for j, w in enumerate(omega):
-        dynamic = K - w ** 2 * model.M + 1j * w * C
-        out[j] = np.linalg.solve(dynamic, model.E_u + 1j * w * model.E_v)
+        out[j] = np.linalg.solve(_dynamic_stiffness(model, w, C, K),
+                                 model.E_u + 1j * w * model.E_v)
     return out
+
+
+def _dynamic_stiffness(model, w, C=None, K=None):
+    """K - w^2 M + i w C at w (rad/s)."""
+    C = model.C if C is None else C
+    K = model.K if K is None else K
+    return K - w ** 2 * model.M + 1j * w * C
 
 
 def regular_wave_rao(model, wave_omega, heading=np.pi, gravity=G_DEFAULT):
@@ -92,8 +97,7 @@ def regular_wave_rao(model, wave_omega, heading=np.pi, gravity=G_DEFAULT):
         ud = 1j * we * u
         ud[:model.n_probes] = np.where(model.probe_earth_fixed,
                                        1j * np.sign(omega_e[j]) * wave_omega[j], 1j * we) * phase
-        dynamic = model.K - we ** 2 * model.M + 1j * we * model.C
-        rao[j] = np.linalg.solve(dynamic, model.E_u @ u + model.E_v @ ud)
+        rao[j] = np.linalg.solve(_dynamic_stiffness(model, we), model.E_u @ u + model.E_v @ ud)
     return rao, omega_e
 
 

@@ -118,9 +118,8 @@ def format_summary(summary, scenario=None):
 
 def plot_time_histories(result, path, title=''):
     """PNG of cabin heave, roll/pitch, acceleration and strokes, like the papers' figures."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from sealab_ros.core.figures import pyplot
+    plt = pyplot()
     a_z, a_y, roll, pitch = cabin_motion(result)
     model = result.model
     body = model.spec.body(model.spec.cabin)

@@ -42,7 +42,7 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core.errors import InputError
-from sealab_ros.core.integrators import Integrator
+from sealab_ros.core.integrators import Integrator, foh_discretisation
 
 _SOURCE = 'UnscentedStateFilter'
 #: Longest sub-step (s) of the process model. One 5 ms ETD2RK step from the true state of
@@ -229,20 +229,15 @@ class UnscentedStateFilter(sf.StateFilter):
     def _substep_matrices(self, h):
         """(Phi, Gamma0, Gamma1) of ETD2RK for a sub-step h: ``x1 = Phi x0 + Gamma0 Q0 +
         Gamma1 (Q1 - Q0)`` for a generalised force linear from Q0 to Q1 over the step
-        (``expm`` of ``[[A, B, 0], [0, 0, I], [0, 0, 0]] h``; Gamma1 = its third block / h)."""
+        (the integrators' first-order-hold discretisation: Gamma0 = Bd0 + Bd1, Gamma1 = Bd1)."""
         key = ('sub', round(h, 12))
         cached = self._transition_cache.get(key)
         if cached is None:
             A, _, _, _ = self.continuous_matrices()
-            d, n = self.dim_x, self.n
-            B = np.zeros((d, n))
+            B = np.zeros((self.dim_x, self.n))
             B[self.slice_v] = self.model.M_inv
-            aug = np.zeros((d + 2 * n, d + 2 * n))
-            aug[:d, :d] = A
-            aug[:d, d:d + n] = B
-            aug[d:d + n, d + n:] = np.eye(n)
-            E = scipy.linalg.expm(aug * h)
-            cached = (E[:d, :d], E[:d, d:d + n], E[:d, d + n:] / h)
+            Phi, Bd0, Bd1 = foh_discretisation(A, B, h)
+            cached = (Phi, Bd0 + Bd1, Bd1)
             self._transition_cache[key] = cached
         return cached
 

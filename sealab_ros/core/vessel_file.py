@@ -42,9 +42,9 @@ import os
 from typing import Optional
 
 import numpy as np
-import yaml
 
-from sealab_ros.core.errors import InputError, require_positive, require_range
+from sealab_ros.core.errors import (InputError, read_yaml_file, require_known_fields,
+                                    require_positive, require_range)
 
 DOF_NAMES = ('heave', 'roll', 'pitch')
 ELEMENT_TYPES = ('suspension', 'water_contact', 'hydrodynamics', 'foil')
@@ -159,15 +159,8 @@ def load_vessel(name_or_path, variant=None, overrides=None):
     if variant is None and ':' in os.path.basename(name_or_path):
         name_or_path, variant = name_or_path.rsplit(':', 1)
     path = vessel_path(name_or_path)
-    if not os.path.isfile(path):
-        raise InputError(path, 'file', name_or_path,
-                         f'no such vessel file; shipped vessels: {", ".join(shipped_vessels())}')
-    with open(path, encoding='utf-8') as handle:
-        try:
-            raw = yaml.safe_load(handle)
-        except yaml.YAMLError as error:
-            raise InputError(path, 'yaml', str(error).splitlines()[0], 'must be valid YAML') \
-                from None
+    raw, _ = read_yaml_file(path, name_or_path,
+                            f'vessel file; shipped vessels: {", ".join(shipped_vessels())}')
     return parse_vessel(raw, source=path, variant=variant, overrides=overrides)
 
 
@@ -312,10 +305,7 @@ def _require(mapping, key, source, where):
 
 
 def _check_keys(mapping, allowed, source, where):
-    for key in mapping:
-        if key not in allowed:
-            raise InputError(source, f'{where}.{key}', mapping[key],
-                             f'unknown field; allowed: {", ".join(sorted(allowed))}')
+    require_known_fields(source, mapping, allowed, where)
 
 
 def _parse(raw, source, variant):

@@ -46,6 +46,7 @@ import yaml
 
 from sealab_ros.core import linear_analysis, waves
 from sealab_ros.core.errors import InputError
+from sealab_ros.core.figures import pyplot, save_figure
 from sealab_ros.core.model import VesselModel, build_model
 from sealab_ros.core.scenario import startup_ramp
 from sealab_ros.core.simulate import simulate
@@ -497,9 +498,7 @@ def run(out_dir, quick=False):
 
 
 def _figures(out_dir, bare_runs, rigid_runs, suspended_runs, omega_e, ratios):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     paths = []
     lam = np.array(LAMBDA_RATIOS)
     series = (('bare hull (Table 3)', TABLE3, bare_runs, 'hull', 'tab:blue', 'o'),
@@ -518,11 +517,7 @@ def _figures(out_dir, bare_runs, rigid_runs, suspended_runs, omega_e, ratios):
             ax.set_title(f'({"ab"[q]}) {quantity}, H/b {hb}, Fr {FROUDE}')
             ax.grid(alpha=0.3)
         axes[0].legend(fontsize=7)
-        fig.tight_layout()
-        path = out_dir / f'fridsma_fig{number}_hb{hb}.png'
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(str(path))
+        paths.append(str(save_figure(fig, out_dir / f'fridsma_fig{number}_hb{hb}.png')))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     grid = np.linspace(0.7, 8.0, 200)
     curve_heave, curve_pitch = suspension_ratio(encounter_frequency(grid))
@@ -538,11 +533,7 @@ def _figures(out_dir, bare_runs, rigid_runs, suspended_runs, omega_e, ratios):
         ax.set_title(f'({"ab"[q]}) {quantity}: Table 7 against the suspension it states')
         ax.grid(alpha=0.3, which='both')
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    path = out_dir / 'fridsma_table7_consistency.png'
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    paths.append(str(path))
+    paths.append(str(save_figure(fig, out_dir / 'fridsma_table7_consistency.png')))
     return paths
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from sealab_ros.core import run_summary, seakeeping, waves
+from sealab_ros.core.figures import pyplot, save_figure
 from sealab_ros.core.model import build_model
 from sealab_ros.core.scenario import load_scenario, sea_record
 from sealab_ros.core.simulate import simulate
@@ -636,10 +637,7 @@ def _layout_tables(sweeps, free, tank, t8):
 
 
 def _figures(out_dir, sweeps, tank, t8, t8_amplitudes):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     paths = []
     for (case, kind), sweep in sweeps.items():
         grid = sweep_grid(case, kind)
@@ -659,10 +657,7 @@ def _figures(out_dir, sweeps, tank, t8, t8_amplitudes):
             ax.set_ylabel('RMS of acceleration at the mass centre (m/s$^2$)')
             ax.legend(fontsize=7)
         fig.suptitle(f'{case.replace("_", " ")}: RMS platform acceleration against {kind}')
-        path = out_dir / f'rescue_{case}_{kind}.png'
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, out_dir / f'rescue_{case}_{kind}.png', dpi=90, tight=False))
 
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), constrained_layout=True)
     for row, (kind, (hs, table, name)) in zip(axes, TANK_WAVES.items()):
@@ -678,10 +673,8 @@ def _figures(out_dir, sweeps, tank, t8, t8_amplitudes):
             ax.set_title(f'{name} ({kind}): {key}', fontsize=8)
             ax.set_ylabel(CRITERIA_UNITS[key])
             ax.legend(fontsize=7)
-    path = out_dir / 'rescue_criteria_with_without.png'
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out_dir / 'rescue_criteria_with_without.png', dpi=90,
+                             tight=False))
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     amps = sorted(TABLE8)
@@ -697,8 +690,6 @@ def _figures(out_dir, sweeps, tank, t8, t8_amplitudes):
         ax.set_ylabel(label)
         ax.legend(fontsize=7)
     fig.suptitle('Table 8: bow-wave response with and without the spherical joint')
-    path = out_dir / 'rescue_table8_spherical_joint.png'
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out_dir / 'rescue_table8_spherical_joint.png', dpi=90,
+                             tight=False))
     return paths

@@ -34,6 +34,7 @@ import scipy.stats
 
 from sealab_ros.core import linear_analysis, waves
 from sealab_ros.core.errors import InputError
+from sealab_ros.core.figures import pyplot, save_figure
 from sealab_ros.core.model import build_model
 from sealab_ros.core.scenario import load_scenario
 from sealab_ros.core.simulate import simulate
@@ -494,15 +495,8 @@ EIGEN_SPEEDS = (12.5, 25.0, 50.0)
 BOUNDARY_SPEEDS = np.linspace(10.0, 60.0, 11)
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _plot_root_loci(out_dir, loci, printed, reference_roots):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 5))
     for ax, (name, (values, roots, unit, scale)) in zip(axes, loci.items()):
         points = ax.scatter(roots.real.ravel(), roots.imag.ravel(),
@@ -518,15 +512,11 @@ def _plot_root_loci(out_dir, loci, printed, reference_roots):
         ax.set_title(f'roots of H x\' + G x = 0 against suspension {name}'
                      if name != 'speed' else 'roots against forward speed')
         ax.legend(fontsize=8, loc='upper left')
-    fig.tight_layout()
-    path = Path(out_dir) / 'sealab_root_loci.png'
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out_dir) / 'sealab_root_loci.png')
 
 
 def _plot_boundary(out_dir, speeds, boundary, file_x):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ax.plot(speeds, boundary, 'o-', label='divergence (brentq on max Re lambda)')
     ax.axhline(file_x, color='r', ls='--', label=f'hydrofoil in the file ({file_x:+.2f} m)')
@@ -536,15 +526,11 @@ def _plot_boundary(out_dir, speeds, boundary, file_x):
     ax.set_ylabel('hydrofoil x ahead of the cg (m)')
     ax.set_title('Stability boundary of the three-wing linear model')
     ax.legend(fontsize=8, loc='upper right')
-    fig.tight_layout()
-    path = Path(out_dir) / 'sealab_stability_boundary.png'
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out_dir) / 'sealab_stability_boundary.png')
 
 
 def _plot_sweep(out_dir, sweeps, critical, peak):
-    plt = _plt()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for label, sweep in sweeps.items():
         speeds = [s['speed'] for s in sweep]
@@ -566,15 +552,11 @@ def _plot_sweep(out_dir, sweeps, critical, peak):
     bx.set_xlabel('forward speed (m/s)')
     bx.set_ylabel('hull pitch RMS (deg)')
     bx.legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(out_dir) / 'sealab_contact_loss.png'
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out_dir) / 'sealab_contact_loss.png')
 
 
 def _plot_acceleration(out_dir, model, result, speed):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     axes[0].plot(result.t, speed)
     axes[0].set_ylabel('speed (m/s)')
@@ -593,11 +575,7 @@ def _plot_acceleration(out_dir, model, result, speed):
     axes[3].set_ylabel('wet 1 / dry 0 (rear + 1.5)')
     axes[3].set_xlabel('t (s)')
     axes[3].legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(out_dir) / 'sealab_acceleration.png'
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, Path(out_dir) / 'sealab_acceleration.png')
 
 
 def _segment(result, speed, lo, hi):
