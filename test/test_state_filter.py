@@ -42,9 +42,11 @@ def setup(scenario_name, sea=None, duration=DURATION, **filter_args):
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
     dt = sc.control_every * sc.internal_dt
-    sea = sf.sea_model_from_record(model, u, ud, sc.internal_dt)
+    sea = sf.sea_model_from_record(model, u, ud, sc.internal_dt, step=dt,
+                                   accel_noise_std=sf.accel_noise_std(sc.imu_preset, dt))
     mounts = sc.imus or model.mount_names
     filter_args.setdefault('wave_damping_ratio', sea.damping_ratio)
+    filter_args.setdefault('colour_ratio', sea.colour_ratio)
     filt = sf.StateFilter(model, dt, sea.force_std, sea.frequency, mounts=mounts,
                           imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, **filter_args)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
@@ -146,20 +148,20 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'rescue_catamaran': 'NEES 35.1 above [16.8, 23.5] (14 independent samples, dim 20): the '
-                        'scale-factor states T_acc (mean e^2/P 14 over 6) are over-confident',
-    'sealab_three_wing': 'NEES 5536: the skids leave the water; the linear filter cannot follow '
-                         'and the sensor-error states absorb the contact forces',
+    'fridsma_cabin': 'NEES 27.9 above [21.2, 27.0] (22 independent samples, dim 24): the hull '
+                     'gyro bias is over-confident (e^2/P 6); with the scale factors EKF-'
+                     'estimated instead of considered it is 24.3, inside',
+    'sealab_three_wing': 'NEES 162: the skids leave the water; the linear filter cannot follow '
+                         'and the drift and sensor-error states absorb the contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 5.54 below [7.90, 8.10] (6293 independent): the hull and cabin '
-                     'accelerometer innovations are smaller than S (sea-force process noise)',
-    'rescue_catamaran': 'NIS 4.52 below [6.92, 7.08]: the pontoon accelerometers read y^2/S '
-                        '0.1; the one-step process noise they see, H Q H^T = 1.2e-4 (m/s^2)^2 '
-                        '(4.6 R), comes from eta through the anti-alias jerk term and from the '
-                        'white-driven drift force e: the resonator sea force is rougher over '
-                        '5 ms than the sea',
-    'sealab_three_wing': 'NIS 10.7 above [6.88, 7.13]: contacts lifting off (not linear)',
+    'fridsma_cabin': 'NIS 7.11 below [7.88, 8.12] (3988 independent): the considered scale '
+                     'factors are one draw per run (cabin x y^2/S 0.6, hull x 1.3), and the '
+                     'hull z innovations are below S (0.6)',
+    'rescue_catamaran': 'NIS 6.60 below [6.88, 7.12] (3787 independent): platform y and z '
+                        'read y^2/S 0.75-0.8 (the considered scale factors\' one draw; the '
+                        'disturbance floor on the platform dofs)',
+    'sealab_three_wing': 'NIS 10.1 above [6.87, 7.13]: contacts lifting off (not linear)',
 }
 
 

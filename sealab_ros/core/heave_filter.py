@@ -477,7 +477,7 @@ class HeaveEstimator:
         if self.last_ns is not None:
             step = stamp_ns - self.last_ns
             if step * 1e-9 > MAX_STEP:
-                self.filter.reset()
+                self._restart_filter()
                 self._count('restarts')
             elif 2 * step > 3 * self.period_ns:
                 self._count('gaps')
@@ -493,13 +493,18 @@ class HeaveEstimator:
             return self.filter.estimate(stamp_ns, missing)
         return None   # this stamp's own readings corrupt a fresh filter: no estimate
 
+    def _restart_filter(self):
+        """Mid-run restart: the filter's own restart() where it has one (the state filter's
+        stationary prior), else reset()."""
+        getattr(self.filter, 'restart', self.filter.reset)()
+
     def _sane(self, stamp_ns):
         """True if the filter's state is sane; else reset it, count and report why."""
         check = getattr(self.filter, 'fault', None)
         reason = check() if check is not None else None
         if reason is None:
             return True
-        self.filter.reset()
+        self._restart_filter()
         self._count('filter_resets')
         if self._on_fault is not None:
             self._on_fault(stamp_ns, reason)

@@ -10,11 +10,12 @@ model (a second-order resonator at the sea's frequency ``w0``, damping ratio ``z
 
     M q'' + C(c) q' + K q = d + e                the vessel model about equilibrium
     xi' = d,   d' = -w0^2 xi - 2 zeta w0 d + eta  wave-frequency force (per dof)
-    eta' = -wc eta + sqrt(2 wc) s_eta w           its driving noise, coloured (wc = 3 w0)
-    e' = -e / T_e + sqrt(2 / T_e) sigma_e w_e     slowly varying drift force (per dof)
+    eta'' + 2 wc eta' + wc^2 eta = sqrt(4 wc^3) s_eta w     its driving noise, coloured
+    e'' + 2 a e' + a^2 e = sqrt(4 a^3) sigma_e w_e, a = 2/T_e  slowly varying drift force
     b' = w_b                                     accelerometer and gyro biases (random walk)
 
-State ``x = [q, q', xi, d, eta, e (n each), b_acc (n_a), b_gyro (n_g), T_acc, T_gyro]``
+State ``x = [q, q', xi, d, eta, eta', e, e' (n each), b_acc (n_a), b_gyro (n_g), T_acc,
+T_gyro]``
 (``T``: the IMUs' scale-factor and misalignment terms, below). ``w0`` and ``zeta`` are fitted
 to the scenario's sea record (:func:`sea_model_from_record`: the peak and half-power band of
 its force spectrum; a regular sea gets zeta ~0.03, a JONSWAP sea ~0.2). ``d`` is the
@@ -22,10 +23,13 @@ first-order (wave-frequency) force, stationary std ``sigma_d`` (``s_eta`` is set
 Lyapunov solution of the resonator so that it is); the transfer ``d/eta = s / (s^2 + 2 zeta
 w0 s + w0^2)`` has no DC gain, and the coloured ``eta`` makes ``d`` smooth over a step, as a
 sea force is (white noise into the resonator makes each step's force change ~10x what the
-accelerometers then see, and the innovations meaningless). ``e`` is Fossen's slowly varying
-(second-order, mean drift) force, here also what contacts lifting off rectify into a mean
-force: first-order Gauss-Markov (Fossen 2011, sec. 8.2.5 and the bias model of sec. 11.3),
-std ``sigma_e = DRIFT_FRACTION sigma_d``, time constant ``T_e = DRIFT_TIME``. A constant
+accelerometers then see, and the innovations meaningless; first-order colour still put the
+one-step noise at 61 R on a planing hull's accelerometer). The corner ``wc`` is fitted to the
+record by maximum likelihood at the filter step (:func:`colour_ratio_fit`). ``e`` is Fossen's
+slowly varying (second-order, mean drift) force, here also what contacts lifting off rectify
+into a mean force: Gauss-Markov (Fossen 2011, sec. 8.2.5 and the bias model of sec. 11.3),
+second order with the first-order process's std ``sigma_e = DRIFT_FRACTION sigma_d`` and
+zero-frequency density (time constant ``T_e = DRIFT_TIME``), so smooth over a step. A constant
 force on a floating body gives a constant heave offset and no acceleration, so
 ``e`` is what bounds the absolute heave the filter may claim to know. The
 damping applied (:meth:`StateFilter.set_damping`, the coefficients commanded) is part of the
@@ -66,7 +70,10 @@ for the axes that see motion are states (random constants, prior std the preset'
 ``scale_factor_std`` / ``misalignment_std``; ``cov(b_a, T_az) = g var(T_az)`` because a level
 IMU reads ``T_az g`` as bias). The reading is bilinear in (T, x): each update linearises it at
 the prediction (an EKF step through ``filterpy``'s linear update, :meth:`linearised_measurement`)
-and adds the dropped second-order variance ``var(T) var(r x)`` to R (:meth:`bilinear_variance`).
+and adds the dropped second-order variance ``var(T) var(r x)`` to R
+(:meth:`bilinear_variance`). By default the T states are Schmidt *consider* states
+(:class:`ConsiderKalmanFilter`: carried in the covariance, never corrected): as EKF states
+their common scale ran away (Ljung 1979).
 
 Noise: ``R`` holds the IMU white noise over its noise bandwidth and the quantisation step
 ``LSB^2 / 12`` (``imu_model.imu_covariance``), plus ``accel_model_std`` / ``gyro_model_std``
@@ -103,6 +110,10 @@ DEFAULT_WAVE_DAMPING_RATIO = 0.3
 #: a filter step (its increments are what the accelerometers see), which white noise into the
 #: resonator would not be.
 DEFAULT_COLOUR_RATIO = 3.0
+#: Upper bound of the fitted colour ratio, and the accelerometer noise the fit assumes when
+#: none is given (mems_16g at 200 Hz).
+COLOUR_RATIO_MAX = 200.0
+DEFAULT_ACCEL_NOISE_STD = 0.005
 #: Floor of sigma_d as an acceleration of each dof's own inertia (m/s^2 or rad/s^2): a dof
 #: the sea does not reach still feels the end stops and the damping that changes under it.
 DISTURBANCE_ACCEL_FLOOR = 0.5
@@ -110,6 +121,11 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
+#: How the scale-factor/misalignment states are fused: 'consider' (Schmidt: carried in the
+#: covariance, never corrected) or 'estimate' (EKF-corrected).
+SENSOR_ERROR_UPDATES = ('consider', 'estimate')
+#: Blocks of n states with dynamics: q, q', xi, d, eta, eta', e, e'.
+MOTION_BLOCKS = 8
 #: Start-up priors: 'rest' (the plant starts at rest at equilibrium and the sea ramps in, as a
 #: run from t = 0 does: displacements to INITIAL_Q_STD, rates to INITIAL_V_STD, sea force
 #: zero) or 'stationary' (anywhere in the sea: the process model's stationary covariance,
@@ -194,6 +210,58 @@ def bias_walk_density(spec):
     return max(density, BIAS_WALK_FLOOR)
 
 
+def _second_order_markov(A, value, rate, a):
+    """Fill A for the critically damped second-order Gauss-Markov process ``x'' + 2 a x' +
+    a^2 x = sqrt(4 a^3) sigma w`` (stationary std sigma) on the state blocks value, rate."""
+    n = value.stop - value.start
+    A[value, rate] = np.eye(n)
+    A[rate, value] = -a * a * np.eye(n)
+    A[rate, rate] = -2.0 * a * np.eye(n)
+
+
+def wave_force_covariance(w0, zeta, wc):
+    """Stationary covariance of the wave-force chain [xi, d, eta, eta'] for unit-variance eta
+    (the resonator on the second-order coloured noise of StateFilter)."""
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
+    B = np.array([[0.0], [0.0], [0.0], [math.sqrt(4.0 * wc ** 3)]])
+    return scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+
+
+class ConsiderKalmanFilter(KalmanFilter):
+    """filterpy's KalmanFilter with a Schmidt "consider" update: the states ``consider`` are
+    never corrected (their rows of the gain are zero), but their covariance and its
+    correlation with the others are carried, so the estimate's covariance stays honest about
+    them (Schmidt 1966; Tapley, Schutz and Born, *Statistical Orbit Determination*, 2004,
+    sec. 6.8). For a weakly observable gain such as an IMU scale factor the EKF estimate is
+    biased and can run away while its variance shrinks (Ljung 1979, IEEE TAC 24(1)); the
+    consider update cannot. Joseph's form, as filterpy's own update, holds for any gain."""
+
+    def __init__(self, dim_x, dim_z, consider=()):
+        super().__init__(dim_x=dim_x, dim_z=dim_z)
+        self.consider = np.asarray(consider, int)
+
+    def update(self, z, R=None, H=None):
+        if z is None or not len(self.consider):
+            return super().update(z, R=R, H=H)
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
+        R = self.R if R is None else R
+        H = self.H if H is None else H
+        z = np.asarray(z, float).reshape(self.dim_z, 1)
+        self.y = z - H @ self.x
+        PHT = self.P @ H.T
+        self.S = H @ PHT + R
+        self.SI = self.inv(self.S)
+        self.K = PHT @ self.SI
+        self.K[self.consider] = 0.0
+        self.x = self.x + self.K @ self.y
+        I_KH = self._I - self.K @ H
+        self.P = I_KH @ self.P @ I_KH.T + self.K @ R @ self.K.T
+        self.z = z.copy()
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+
+
 class StateFilter:
     """Kalman filter of a vessel's full state from its IMUs and stroke sensors.
 
@@ -210,7 +278,8 @@ class StateFilter:
                  wave_damping_ratio=DEFAULT_WAVE_DAMPING_RATIO,
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
                  compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
-                 sensor_error_states=True):
+                 sensor_error_states=True, disturbance_floor=DISTURBANCE_ACCEL_FLOOR,
+                 sensor_error_update='consider'):
         self.model = model
         n = model.n
         self.n = n
@@ -269,6 +338,12 @@ class StateFilter:
         self.initial = initial
         self.colour_ratio = require_range(_SOURCE, 'colour_ratio', colour_ratio, low=0.0,
                                           low_inclusive=False)
+        if sensor_error_update not in SENSOR_ERROR_UPDATES:
+            raise InputError(_SOURCE, 'sensor_error_update', sensor_error_update,
+                             f'must be one of {SENSOR_ERROR_UPDATES}')
+        self.sensor_error_update = sensor_error_update
+        self.disturbance_floor = require_range(_SOURCE, 'disturbance_floor', disturbance_floor,
+                                               low=0.0, unit='m/s^2')
         self._unit_force_std, self._eta_per_force = self._resonator_gain()
         self.delay = group_delay_s(imu) if compensate_delay else 0.0
         self.antialias = antialias_moments(imu) if compensate_delay else np.ones(1)
@@ -311,21 +386,24 @@ class StateFilter:
         self.gyro_sensor_terms = [(mount, a, j) for mount, a in self.gyro_channels
                                   for other, j in self.gyro_channels if other == mount and use]
         n_bias = self.n_accel_bias + self.n_gyro_bias
-        self.dim_x = (6 * n + n_bias + len(self.accel_sensor_terms)
+        dyn = MOTION_BLOCKS * n   # the states with dynamics (the rest are sensor errors)
+        self.dim_x = (dyn + n_bias + len(self.accel_sensor_terms)
                       + len(self.gyro_sensor_terms))
         self.n_strokes = m.n_suspensions
         self.dim_z = self.n_accel_bias + self.n_gyro_bias + self.n_strokes
-        self.n_motion = 6 * n     # the states with dynamics (the rest are sensor errors)
+        self.n_motion = dyn
         self.slice_q = slice(0, n)
         self.slice_v = slice(n, 2 * n)
         self.slice_d_int = slice(2 * n, 3 * n)
         self.slice_d = slice(3 * n, 4 * n)
         self.slice_eta = slice(4 * n, 5 * n)
-        self.slice_e = slice(5 * n, 6 * n)
-        self.slice_accel_bias = slice(6 * n, 6 * n + self.n_accel_bias)
-        self.slice_gyro_bias = slice(6 * n + self.n_accel_bias, 6 * n + n_bias)
-        self.slice_accel_sensor = slice(6 * n + n_bias,
-                                        6 * n + n_bias + len(self.accel_sensor_terms))
+        self.slice_eta_rate = slice(5 * n, 6 * n)
+        self.slice_e = slice(6 * n, 7 * n)
+        self.slice_e_rate = slice(7 * n, 8 * n)
+        self.slice_accel_bias = slice(dyn, dyn + self.n_accel_bias)
+        self.slice_gyro_bias = slice(dyn + self.n_accel_bias, dyn + n_bias)
+        self.slice_accel_sensor = slice(dyn + n_bias,
+                                        dyn + n_bias + len(self.accel_sensor_terms))
         self.slice_gyro_sensor = slice(self.slice_accel_sensor.stop, self.dim_x)
         # Index arrays of the sensor-error terms: reading row, source row, state column.
         accel_row = {ch: k for k, ch in enumerate(self.accel_channels)}
@@ -339,7 +417,8 @@ class StateFilter:
         self._term_col = np.arange(self.slice_accel_sensor.start, self.dim_x)
         names = ([f'q:{d}' for d in m.dof_labels] + [f'v:{d}' for d in m.dof_labels]
                  + [f'xi:{d}' for d in m.dof_labels] + [f'd:{d}' for d in m.dof_labels]
-                 + [f'eta:{d}' for d in m.dof_labels] + [f'e:{d}' for d in m.dof_labels]
+                 + [f'eta:{d}' for d in m.dof_labels] + [f'eta_rate:{d}' for d in m.dof_labels]
+                 + [f'e:{d}' for d in m.dof_labels] + [f'e_rate:{d}' for d in m.dof_labels]
                  + [f'b_acc:{mt}.{AXES[a]}' for mt, a in self.accel_channels]
                  + [f'b_gyro:{mt}.{AXES[a]}' for mt, a in self.gyro_channels]
                  + [f'T_acc:{mt}.{AXES[a]}{AXES[j]}' for mt, a, j in self.accel_sensor_terms]
@@ -394,12 +473,9 @@ class StateFilter:
     # -- matrices ----------------------------------------------------------------------------
 
     def _resonator_gain(self):
-        """(std of d, std of eta) for unit-std eta noise: the stationary Lyapunov solution."""
-        w0, zeta = self.wave_frequency, self.wave_damping_ratio
-        wc = self.colour_ratio * w0
-        A = np.array([[0.0, 1.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0], [0.0, 0.0, -wc]])
-        B = np.array([[0.0], [0.0], [math.sqrt(2.0 * wc)]])
-        X = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+        """(std of d, std of eta) for unit-std eta: the stationary Lyapunov solution."""
+        X = wave_force_covariance(self.wave_frequency, self.wave_damping_ratio,
+                                  self.colour_ratio * self.wave_frequency)
         return math.sqrt(X[1, 1]), 1.0 / math.sqrt(X[1, 1])
 
     def damping_matrix(self, c):
@@ -419,21 +495,24 @@ class StateFilter:
         A[sv, sv] = -m.M_inv @ C
         A[sv, sd] = m.M_inv
         A[sv, self.slice_e] = m.M_inv
-        A[self.slice_e, self.slice_e] = -np.eye(n) / DRIFT_TIME
         # Wave force: d = x2 of the resonator x1' = x2, x2' = -w0^2 x1 - 2 zeta w0 x2 + eta,
-        # driven by first-order coloured noise eta' = -wc eta + sqrt(2 wc) s_eta w.
+        # eta the output of a critically damped second-order low-pass at wc on white noise
+        # (so d is smooth over a step, as a sea force is; see the module docstring).
         wc = self.colour_ratio * w0
         A[sxi, sd] = np.eye(n)
         A[sd, sxi] = -w0 * w0 * np.eye(n)
         A[sd, sd] = -2.0 * zeta * w0 * np.eye(n)
         A[sd, self.slice_eta] = np.eye(n)
-        A[self.slice_eta, self.slice_eta] = -wc * np.eye(n)
-        sigma = np.maximum(self.sea_force_std, DISTURBANCE_ACCEL_FLOOR * np.diag(m.M))
+        _second_order_markov(A, self.slice_eta, self.slice_eta_rate, wc)
+        # The drift as a smooth second-order process with the first-order one's variance and
+        # zero-frequency density (corner 2 / T_e): the same slow offset, no white jerk.
+        _second_order_markov(A, self.slice_e, self.slice_e_rate, 2.0 / DRIFT_TIME)
+        sigma = np.maximum(self.sea_force_std, self.disturbance_floor * np.diag(m.M))
         G = np.zeros((self.dim_x, self.dim_x))
-        G[self.slice_eta, self.slice_eta] = np.diag(math.sqrt(2.0 * wc) * sigma
-                                                    / self._unit_force_std)
-        G[self.slice_e, self.slice_e] = np.diag(math.sqrt(2.0 / DRIFT_TIME) * DRIFT_FRACTION
-                                                * sigma)
+        G[self.slice_eta_rate, self.slice_eta_rate] = np.diag(
+            math.sqrt(4.0 * wc ** 3) * sigma / self._unit_force_std)
+        G[self.slice_e_rate, self.slice_e_rate] = np.diag(
+            math.sqrt(4.0 * (2.0 / DRIFT_TIME) ** 3) * DRIFT_FRACTION * sigma)
         G[self.slice_accel_bias, self.slice_accel_bias] = self.accel_bias_walk * np.eye(
             self.n_accel_bias)
         G[self.slice_gyro_bias, self.slice_gyro_bias] = self.gyro_bias_walk * np.eye(
@@ -633,9 +712,22 @@ class StateFilter:
                 P[row, col] = P[col, row] = self.gravity * terms[k]
         return P
 
-    def reset(self):
-        """Start again at the mean state (at rest, equilibrium) with the prior covariance."""
-        kf = KalmanFilter(dim_x=self.dim_x, dim_z=self.dim_z)
+    def restart(self):
+        """Start again mid-run (after a fault or a long gap): the stationary prior, whatever
+        ``initial`` was. The 'rest' prior holds the sea force at zero, which a sea already
+        running contradicts: the smooth force model then takes seconds to catch up and the
+        absolute heave errs by the difference meanwhile."""
+        self.reset(initial='stationary')
+
+    def reset(self, initial=None):
+        """Start again at the mean state (at rest, equilibrium) with the prior covariance
+        (``initial``: 'rest' or 'stationary', default the filter's own)."""
+        if initial is not None and initial not in INITIAL_PRIORS:
+            raise InputError(_SOURCE, 'initial', initial, f'must be one of {INITIAL_PRIORS}')
+        chosen, self.initial = self.initial, initial or self.initial
+        kf = ConsiderKalmanFilter(self.dim_x, self.dim_z,
+                                  self._term_col if self.sensor_error_update == 'consider'
+                                  else ())
         F, Q, _ = self.transition(self.dt)
         kf.F, kf.Q = F.copy(), Q.copy()
         self._H, self._D = self._measurement()
@@ -643,6 +735,7 @@ class StateFilter:
         kf.R = self.R.copy()
         kf.x = np.zeros((self.dim_x, 1))
         kf.P = self.prior_covariance()
+        self.initial = chosen
         self.kf = kf
         self.t = None
         self.steps = 0
@@ -832,6 +925,7 @@ class SeaModel(typing.NamedTuple):
     frequency: float           # w0 of the resonator (rad/s)
     damping_ratio: float       # its zeta
     bandwidth: float           # half-power bandwidth of the record's spectrum (rad/s)
+    colour_ratio: float = DEFAULT_COLOUR_RATIO   # wc / w0 (fitted when a step is given)
 
 
 def resonance_fit(record, dt, with_bandwidth=False):
@@ -863,8 +957,8 @@ def resonance_fit(record, dt, with_bandwidth=False):
     return (w0, zeta, float(w_high - w_low)) if with_bandwidth else (w0, zeta)
 
 
-def sea_model_from_record(model, u, ud, dt):
-    """Fit the filter's sea-force resonator to the scenario's sea (a record of its inputs).
+def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None):
+    """Fit the filter's sea-force model to the scenario's sea (a record of its inputs).
 
     The generalised sea force ``E_u u + E_v u'`` of the record gives per dof its std
     ``sigma_d`` and, summed over the dofs, a Welch spectrum. A resonator ``s / (s^2 + 2 zeta
@@ -873,11 +967,86 @@ def sea_model_from_record(model, u, ud, dt):
     half-power bandwidth of a resonance, e.g. Chopra, *Dynamics of Structures*, sec. 3.2.5):
     a regular sea gets a narrow resonator, a wind sea a broader one. ``zeta`` is kept in
     [ZETA_MIN, ZETA_MAX]: the lower bound is what the Welch window resolves.
+
+    With ``step`` (the filter step, s) the colour corner ``wc = colour_ratio w0`` is fitted
+    too (:func:`colour_ratio_fit`): it sets how much the force changes over one step, what
+    the accelerometer innovations see. ``accel_noise_std`` (m/s^2) is the accelerometer's.
     """
     force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
     sigma, _ = disturbance_from_record(model, u, ud, dt)
     w0, zeta, bandwidth = resonance_fit(force, dt, with_bandwidth=True)
-    return SeaModel(sigma, w0, zeta, bandwidth)
+    colour = DEFAULT_COLOUR_RATIO
+    if step is not None:
+        noise = DEFAULT_ACCEL_NOISE_STD if accel_noise_std is None else accel_noise_std
+        colour = colour_ratio_fit(force, dt, step, w0, zeta, noise * np.diag(model.M))
+    return SeaModel(sigma, w0, zeta, bandwidth, colour)
+
+
+def accel_noise_std(imu, dt):
+    """White-noise std (m/s^2, vertical axis) of an ImuModel or preset name (default
+    mems_16g) read at 1 / dt: what :func:`sea_model_from_record` weighs the record with."""
+    if imu is None:
+        imu = 'mems_16g'
+    if isinstance(imu, str):
+        imu = ImuModel.preset(imu, input_rate_hz=1.0 / dt, output_rate_hz=1.0 / dt, seed=0)
+    cov = np.asarray(imu_covariance(imu).linear_acceleration, float).reshape(3, 3)
+    return float(math.sqrt(cov[2, 2]))
+
+
+def colour_ratio_fit(force, dt, step, w0, zeta, force_noise_std):
+    """Colour corner ratio ``wc / w0`` of the wave-force model by maximum likelihood on the
+    record (the prediction-error method; Ljung, *System Identification*, 1999, ch. 7).
+
+    Each dof's force, sampled at the filter step and read with the noise ``force_noise_std``
+    (an accelerometer's noise times the dof's inertia), is run through the steady-state
+    Kalman predictor of the model ``[xi, d, eta, eta']`` (stationary std of that dof's
+    force); the summed Gaussian log-likelihood of the innovations is maximised over
+    ``log(wc / w0)`` in [0, log COLOUR_RATIO_MAX], with ``wc`` at most ``1 / step``. A record
+    smooth over a step (a regular sea) gets a low corner, a rough one (a wind sea's tail seen
+    through the contact damping) a high one.
+    """
+    from scipy import optimize, signal
+    k = max(1, int(round(step / dt)))
+    record = np.asarray(force, float)[::k]
+    sigma = record.std(axis=0)
+    use = sigma > 0
+    record, sigma = record[:, use] - record[:, use].mean(axis=0), sigma[use]
+    noise = np.maximum(np.asarray(force_noise_std, float)[use], 1e-9)
+    T = k * dt
+    H = np.array([[0.0, 1.0, 0.0, 0.0]])
+
+    def cost(log_ratio):
+        wc = math.exp(log_ratio) * w0
+        A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+                      [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
+        G = np.zeros((4, 4))
+        G[3, 3] = math.sqrt(4.0 * wc ** 3)
+        F, Q_unit = van_loan_discretization(A, G, T)
+        unit = math.sqrt(wave_force_covariance(w0, zeta, wc)[1, 1])
+        total = 0.0
+        for j in range(record.shape[1]):
+            Q = Q_unit * (sigma[j] / unit) ** 2
+            R = np.array([[noise[j] ** 2]])
+            try:
+                P = scipy.linalg.solve_discrete_are(F.T, H.T, 0.5 * (Q + Q.T), R)
+            except (ValueError, np.linalg.LinAlgError):
+                return math.inf
+            S = float((H @ P @ H.T)[0, 0]) + R[0, 0]
+            if not S > 0.0:             # a Riccati solution lost to round-off
+                return math.inf
+            K = F @ P @ H.T / S                    # predictor gain
+            # Innovations e = y - H x, x+ = (F - K H) x + K y: a 4th-order linear filter.
+            b, a = signal.ss2tf(F - K @ H, K, -H, np.eye(1))
+            e = signal.lfilter(b[0], a, record[:, j])
+            total += len(e) * math.log(S) + float(e @ e) / S
+        return total
+    # The corner must be resolved by the step (wc T <= 1), or the colouring is white noise.
+    high = math.log(max(1.0, min(COLOUR_RATIO_MAX, 1.0 / (w0 * T))))
+    if high <= 0.0:
+        return 1.0
+    fit = optimize.minimize_scalar(cost, bounds=(0.0, high),
+                                   method='bounded', options={'xatol': 0.02})
+    return float(math.exp(fit.x))
 
 
 def potentiometer(stroke, noise_std, stroke_range, rng):

@@ -165,8 +165,9 @@ class UnscentedStateFilter(sf.StateFilter):
     def _build_channels(self):
         super()._build_channels()
         n, p = self.n, self.model.n_probes
+        n_linear = self.n_motion
         n_motion = 2 * n + 3 * p + n
-        shift = n_motion - 6 * n          # the linear filter's xi, d, eta are replaced
+        shift = n_motion - n_linear       # the linear filter's force and drift states replaced
         self.slice_u = slice(2 * n, 2 * n + p)
         self.slice_ud = slice(2 * n + p, 2 * n + 2 * p)
         self.slice_eta = slice(2 * n + 2 * p, 2 * n + 3 * p)
@@ -184,7 +185,7 @@ class UnscentedStateFilter(sf.StateFilter):
             [f'q:{d}' for d in labels] + [f'v:{d}' for d in labels]
             + [f'u:{pr}' for pr in probes] + [f'ud:{pr}' for pr in probes]
             + [f'eta:{pr}' for pr in probes] + [f'e:{d}' for d in labels]
-            + list(self.state_names[6 * n:]))
+            + list(self.state_names[n_linear:]))
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -212,7 +213,7 @@ class UnscentedStateFilter(sf.StateFilter):
         A[sud, sud] = -2.0 * zeta * w0 * np.eye(p)
         A[sud, self.slice_eta] = np.eye(p)
         A[self.slice_eta, self.slice_eta] = -wc * np.eye(p)
-        sigma = np.maximum(self.sea_force_std, sf.DISTURBANCE_ACCEL_FLOOR * np.diag(m.M))
+        sigma = np.maximum(self.sea_force_std, self.disturbance_floor * np.diag(m.M))
         G = np.zeros((self.dim_x, self.dim_x))
         G[self.slice_eta, self.slice_eta] = np.diag(math.sqrt(2.0 * wc) * self.probe_std
                                                     / self._probe_gain())
@@ -377,9 +378,11 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     fraction = lift_off_fraction(model, u, ud, internal_dt)
     if kind == 'auto':
         kind = 'ukf' if fraction > LIFT_OFF_FRACTION else 'kf'
-    sea = sf.sea_model_from_record(model, u, ud, internal_dt)
+    sea = sf.sea_model_from_record(model, u, ud, internal_dt, step=dt,
+                                   accel_noise_std=sf.accel_noise_std(kwargs.get('imu'), dt))
     if kind == 'kf':
         kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
+        kwargs.setdefault('colour_ratio', sea.colour_ratio)
         return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction
     probe_std, w0, zeta = probe_sea_model(model, u, ud, internal_dt, dt)
     return (UnscentedStateFilter(model, dt, sea.force_std, sea.frequency, probe_std, w0, zeta,

@@ -16,7 +16,10 @@ Time modes:
   command holds, for at most ``command_stale_timeout`` wall seconds: then (a controller that
   died) the vessel's nominal passive damping applies until commands come back (counted
   'stale_commands', Diagnostics WARN at once).
-- ``real``: as sim at factor 1, with missed periods counted as overruns.
+- ``real``: as sim at factor 1, with missed periods counted as overruns. Like lockstep it
+  starts t = 0 only when the control loop is there (bounded by ``subscriber_timeout``): a
+  plant that ran ahead of the estimator's and controller's start-up counted every early
+  period as a missed command and, on a loaded machine, never caught up.
 The plant ends the run (exit 0) after ``duration``; a diverging state ends it with exit 3.
 
 Driven dofs (a vessel variant with ``drive_bodies``, e.g. ``rescue_catamaran:driven_pontoons``)
@@ -325,7 +328,7 @@ class VesselPlant(Node):
     def _loop(self):
         if self.start_delay:
             time.sleep(self.start_delay)
-        if self.mode == 'lockstep':
+        if self.mode in ('lockstep', 'real'):
             deadline = time.monotonic() + self.subscriber_timeout
             while not self._loop_matched() and time.monotonic() < deadline \
                     and not self._stop.is_set():
