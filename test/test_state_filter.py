@@ -181,6 +181,77 @@ def test_nis_within_95_percent_bounds(vessel, request):
     assert f['nis_bounds'][0] <= f['nis'] <= f['nis_bounds'][1]
 
 
+# -- Monte Carlo consistency: the ensemble over independent seas and IMU draws ---------------
+# Bar-Shalom, Li and Kirubarajan 2001, sec. 5.4.2: over M independent runs the ensemble-average
+# NEES (NIS) at each step, times M, is chi-square with M * dim dof for a consistent filter, so
+# about 95 % of the steps fall in the two-sided 95 % band. Unlike a single run's time average
+# this holds with constant error states (biases, scale factors): each run draws its own.
+ENSEMBLE_RUNS = 8
+ENSEMBLE_DURATION = 30.0
+#: Least fraction of steps inside the band (95 % nominal; the steps are correlated, so the
+#: fraction itself scatters by a few per cent).
+ENSEMBLE_INSIDE = 0.90
+ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
+ENSEMBLE_STATUS = {
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 238 (dim 20), 0 % of steps in its band; '
+                         'NIS 6.24, 79 % in band: skids lifting off, the absolute heave ~10 mm '
+                         'off',
+}
+_ENSEMBLES = {}
+
+
+def ensemble(vessel):
+    """Per-step ensemble-average NEES and NIS of ENSEMBLE_RUNS seeded runs (seeds 1..M: sea,
+    IMU draws and noise all independent), with their dims and the time-averages."""
+    from sealab_ros.core import state_ukf
+    if vessel in _ENSEMBLES:
+        return _ENSEMBLES[vessel]
+    scenario, sea = CASES[vessel]
+    nees, nis = [], []
+    for seed in range(1, ENSEMBLE_RUNS + 1):
+        sc = load_scenario(scenario)
+        sc = dataclasses.replace(sc, duration=ENSEMBLE_DURATION, seed=seed,
+                                 **({'sea': {**sc.sea, **sea}} if sea else {}))
+        model = sc.model()
+        t, u, ud, _ = sea_record(sc, model)
+        result = simulate(model, t, u, ud, output_every=sc.control_every)
+        dt = sc.control_every * sc.internal_dt
+        mounts = sc.imus or model.mount_names
+        filt, _, _ = state_ukf.make_state_filter(
+            model, dt, u, ud, sc.internal_dt, kind=ENSEMBLE_FILTER[vessel], mounts=mounts,
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
+        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                    stroke_noise_std=sc.stroke_noise_std,
+                                    stroke_range=(filt.stroke_low, filt.stroke_high))
+        out = sf.run_filter_offline(filt, result, sensors)
+        sel = result.t >= SETTLE
+        nees.append(out.nees[sel])
+        nis.append(out.nis[sel])
+        dim_x, dim_z = len(out.checked), float(out.nis_dim[sel].mean())
+    nees, nis = np.mean(nees, axis=0), np.mean(nis, axis=0)
+    M = ENSEMBLE_RUNS
+    nees_band = sf.chi2_bounds(dim_x, M)
+    nis_band = sf.chi2_bounds(dim_z, M)
+    inside = (float(np.mean((nees >= nees_band[0]) & (nees <= nees_band[1]))),
+              float(np.mean((nis >= nis_band[0]) & (nis <= nis_band[1]))))
+    print(f'\n{vessel}, {M} x {ENSEMBLE_DURATION:g} s ({ENSEMBLE_FILTER[vessel]}): ensemble '
+          f'NEES {nees.mean():.2f} (dim {dim_x}), {100 * inside[0]:.1f} % of steps in '
+          f'{np.round(nees_band, 2)}; NIS {nis.mean():.2f} (dim {dim_z:.1f}), '
+          f'{100 * inside[1]:.1f} % in {np.round(nis_band, 2)}')
+    _ENSEMBLES[vessel] = dict(inside=inside, nees=float(nees.mean()), nis=float(nis.mean()),
+                              dim_x=dim_x, dim_z=dim_z)
+    return _ENSEMBLES[vessel]
+
+
+@pytest.mark.parametrize('vessel', sorted(CASES))
+def test_ensemble_nees_and_nis_within_95_percent_bands(vessel, request):
+    if vessel in ENSEMBLE_STATUS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=ENSEMBLE_STATUS[vessel]))
+    e = ensemble(vessel)
+    assert e['inside'][0] >= ENSEMBLE_INSIDE, 'NEES'
+    assert e['inside'][1] >= ENSEMBLE_INSIDE, 'NIS'
+
+
 def test_sea_model_is_fitted_to_the_scenario_spectrum():
     """A regular sea gets a narrow resonator, a JONSWAP sea a broader one; the stationary
     prior solves the process model's Lyapunov equation."""
