@@ -124,6 +124,8 @@ DRIFT_TIME = 10.0
 #: How the scale-factor/misalignment states are fused: 'consider' (Schmidt: carried in the
 #: covariance, never corrected) or 'estimate' (EKF-corrected).
 SENSOR_ERROR_UPDATES = ('consider', 'estimate')
+#: Seconds of a sea record simulated for the nonlinear sea-model fit (linear_model_residual).
+RESIDUAL_WINDOW = 60.0
 #: Blocks of n states with dynamics: q, q', xi, d, eta, eta', e, e'.
 MOTION_BLOCKS = 8
 #: Start-up priors: 'rest' (the plant starts at rest at equilibrium and the sea ramps in, as a
@@ -957,7 +959,20 @@ def resonance_fit(record, dt, with_bandwidth=False):
     return (w0, zeta, float(w_high - w_low)) if with_bandwidth else (w0, zeta)
 
 
-def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None):
+def linear_model_residual(model, u, ud, dt, window=RESIDUAL_WINDOW):
+    """``M q'' + C q' + K q`` along the core's own (nonlinear) response to the first
+    ``window`` seconds of a sea record: the generalised force the linear model needs to follow
+    the plant. Where every contact stays wet and no end stop is met it is the sea force
+    ``E_u u + E_v u'``; with contacts lifting off it adds what they rectify and slam."""
+    from sealab_ros.core.simulate import simulate
+    keep = min(len(u), max(2, int(round(window / dt)) + 1))
+    t = np.arange(keep) * dt
+    result = simulate(model, t, np.asarray(u, float)[:keep], np.asarray(ud, float)[:keep],
+                      output_every=1)
+    return result.a @ model.M.T + result.v @ model.C.T + result.q @ model.K.T
+
+
+def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, nonlinear=False):
     """Fit the filter's sea-force model to the scenario's sea (a record of its inputs).
 
     The generalised sea force ``E_u u + E_v u'`` of the record gives per dof its std
@@ -971,9 +986,15 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None):
     With ``step`` (the filter step, s) the colour corner ``wc = colour_ratio w0`` is fitted
     too (:func:`colour_ratio_fit`): it sets how much the force changes over one step, what
     the accelerometer innovations see. ``accel_noise_std`` (m/s^2) is the accelerometer's.
+    ``nonlinear``: fit to :func:`linear_model_residual` instead (for a sea in which contacts
+    lift off: the linear filter's ``d`` must carry what the linear model leaves out).
     """
-    force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
-    sigma, _ = disturbance_from_record(model, u, ud, dt)
+    if nonlinear:
+        force = linear_model_residual(model, u, ud, dt)
+        sigma = force.std(axis=0)
+    else:
+        force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
+        sigma, _ = disturbance_from_record(model, u, ud, dt)
     w0, zeta, bandwidth = resonance_fit(force, dt, with_bandwidth=True)
     colour = DEFAULT_COLOUR_RATIO
     if step is not None:

@@ -371,6 +371,10 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     (UnscentedStateFilter) or 'auto' (the UKF where the linear response of the design sea has
     a lift-off contact dry or pulling for more than LIFT_OFF_FRACTION of the time).
 
+    The linear filter's sea model is fitted to the sea force, or, where any contact lifts
+    off, to the linear model's residual along the core's nonlinear response
+    (``state_filter.linear_model_residual``).
+
     Returns (filter, kind chosen, lift-off fraction).
     """
     if kind not in ('auto', 'kf', 'ukf'):
@@ -379,7 +383,8 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     if kind == 'auto':
         kind = 'ukf' if fraction > LIFT_OFF_FRACTION else 'kf'
     sea = sf.sea_model_from_record(model, u, ud, internal_dt, step=dt,
-                                   accel_noise_std=sf.accel_noise_std(kwargs.get('imu'), dt))
+                                   accel_noise_std=sf.accel_noise_std(kwargs.get('imu'), dt),
+                                   nonlinear=kind == 'kf' and fraction > 0.0)
     if kind == 'kf':
         kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
         kwargs.setdefault('colour_ratio', sea.colour_ratio)
