@@ -1,6 +1,6 @@
 """How far the best semi-active damper could go: the non-causal bound against passive and laws.
 
-    PYTHONPATH=. python bench/bench_semi_active_bound.py [--maxiter 60] [--case NAME]
+    PYTHONPATH=. python bench/bench_semi_active_bound.py [--screen 20] [--maxiter 60] [--case NAME]
 
 For each case of bench/bench_control.py (same scenarios, durations and windows): the paper's
 passive settings (best of them is the reference), the damper's softest and hardest settings,
@@ -8,8 +8,10 @@ the causal laws the control bench found best (from the true state, 15 Hz damper 
 non-causal semi-active bound of core/semi_active_bound.py: the damping schedule (one value per
 suspension per 5 ms control period, in [c_min, c_max]) that minimises the mean square cabin-cg
 vertical acceleration over the window with the whole record known, strokes kept 1 mm inside
-the end stops. Starts: best passive, c_min, c_max and the best law's own applied schedule;
-the best is re-run by the core's simulate() (its figure is the one in the table). All RMS a_z
+the end stops. Starts: best passive, c_min, c_max and the best law's own applied schedule,
+``--screen`` L-BFGS-B iterations each; the best start is polished for ``--maxiter`` more and
+re-run by the core's simulate() (its figure is the one in the table). 'change' is RMS a_z
+against the best passive: -30 % meets the issue's goal. All RMS a_z
 as closed_loop.figures measures them (output every 10 internal steps, after ramp + 2 s).
 """
 import argparse
@@ -49,12 +51,12 @@ def label(params):
 
 
 def row(case, name, f, base):
-    print(f'| {case} | {name} | {f.accel_rms:.3f} | {100 * (1 - f.accel_rms / base):+.1f} % | '
+    print(f'| {case} | {name} | {f.accel_rms:.3f} | {100 * (f.accel_rms / base - 1):+.1f} % | '
           f'{f.stroke_max * 1e3:.0f} | {f.end_stop_hits} | {f.damping_mean:.0f} | '
           f'{100 * f.at_max:.0f} % |', flush=True)
 
 
-def run_case(name, scenario_name, duration, passive_settings, laws, maxiter):
+def run_case(name, scenario_name, duration, passive_settings, laws, maxiter, screen):
     start = time.perf_counter()
     sc = dataclasses.replace(load_scenario(scenario_name), duration=duration)
     model = sc.model()
@@ -92,11 +94,12 @@ def run_case(name, scenario_name, duration, passive_settings, laws, maxiter):
               'c_min': np.broadcast_to(model.sus_c_min, (problem.n_blocks, n_s)).copy(),
               'c_max': np.broadcast_to(model.sus_c_max, (problem.n_blocks, n_s)).copy(),
               f'law {best_law[0]}': best_law[3]}
-    print(f'optimising from {len(starts)} starts (L-BFGS-B, {maxiter} iterations at most, '
-          f'{problem.n_blocks * n_s} variables)', flush=True)
-    bound = sab.semi_active_bound(problem, starts, maxiter=maxiter, hits_allowed=hits_allowed,
+    print(f'optimising from {len(starts)} starts (L-BFGS-B, {screen} iterations each, then '
+          f'{maxiter} on the best; {problem.n_blocks * n_s} variables)', flush=True)
+    bound = sab.semi_active_bound(problem, starts, maxiter=maxiter, screen_maxiter=screen,
+                                  hits_allowed=hits_allowed,
                                   progress=lambda s: print(s, flush=True))
-    print(f'\n| case | setting | RMS a_z (m/s^2) | vs best passive | max stroke (mm) | '
+    print(f'\n| case | setting | RMS a_z (m/s^2) | change vs best passive | max stroke (mm) | '
           f'end-stop hits | mean c (N s/m) | time at c_max |')
     print('|---|---|---|---|---|---|---|---|')
     for c, f in passive.items():
@@ -106,25 +109,27 @@ def run_case(name, scenario_name, duration, passive_settings, laws, maxiter):
     for law, params, f, _ in laws_run:
         row(name, f'{law} ({label(params)}), truth', f, base)
     row(name, f'**non-causal semi-active bound** (from {bound.start})', bound.figures, base)
-    cut = 100.0 * (1.0 - bound.figures.accel_rms / base)
-    law_cut = 100.0 * (1.0 - best_law[2].accel_rms / base)
+    change = 100.0 * (bound.figures.accel_rms / base - 1.0)
+    law_change = 100.0 * (best_law[2].accel_rms / base - 1.0)
     beats_laws = all(bound.figures.accel_rms <= f.accel_rms * (1 + 1e-9)
                      for _, _, f, _ in laws_run)
     print(f'\n{name}: bound {bound.figures.accel_rms:.3f} m/s^2 vs best passive {base:.3f} '
-          f'({best_c:g} N s/m): {cut:+.1f} % (goal {GOAL:g} %: '
-          f'{"reachable in principle" if cut >= GOAL else "out of reach for any semi-active law"}'
-          f'); best causal law {best_law[0]} {law_cut:+.1f} %; bound vs hardest passive '
-          f'{100 * (1 - bound.figures.accel_rms / hard.accel_rms):+.1f} %; end-stop hits '
+          f'({best_c:g} N s/m): {change:+.1f} % (goal -{GOAL:g} %: '
+          f'{"reachable in principle" if -change >= GOAL else "out of reach on this record"}'
+          f'); best causal law {best_law[0]} {law_change:+.1f} %; bound vs hardest passive '
+          f'{100 * (bound.figures.accel_rms / hard.accel_rms - 1):+.1f} %; end-stop hits '
           f'{bound.figures.end_stop_hits} (passive {hits_allowed}); bound <= every law: '
           f'{beats_laws}; optimiser vs core: full-rate RMS {bound.accel_rms:.6f} vs '
           f'{bound.core_accel_rms_full:.6f}, max |a| mismatch {bound.forward_mismatch:.1e} of '
           f'rms; case time {time.perf_counter() - start:.0f} s', flush=True)
-    return cut
+    return change
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--maxiter', type=int, default=60, help='L-BFGS-B iterations per start')
+    parser.add_argument('--screen', type=int, default=20, help='L-BFGS-B iterations per start')
+    parser.add_argument('--maxiter', type=int, default=60,
+                        help='L-BFGS-B iterations polishing the best start')
     parser.add_argument('--case', choices=[c[0] for c in CASES], action='append',
                         help='run only these cases')
     args = parser.parse_args(argv)
@@ -132,7 +137,7 @@ def main(argv=None):
     for case in CASES:
         if args.case and case[0] not in args.case:
             continue
-        run_case(*case, maxiter=args.maxiter)
+        run_case(*case, maxiter=args.maxiter, screen=args.screen)
     print(f'\nbench_semi_active_bound: {time.perf_counter() - start:.0f} s')
 
 

@@ -472,36 +472,46 @@ def coarsen(schedule, factor):
     return pad.reshape(n, factor, -1).mean(axis=1)
 
 
-def semi_active_bound(problem, starts, maxiter=200, hits_allowed=0, max_weight_raises=3,
-                      progress=None):
+def semi_active_bound(problem, starts, maxiter=200, screen_maxiter=None, hits_allowed=0,
+                      max_weight_raises=3, progress=None):
     """Best schedule over several starts, verified by the core's own run.
 
-    ``starts``: name -> schedule (n_blocks, n_s). The best optimised start (by the penalised
-    objective) is re-run with :func:`resimulate`; if that run hits the stops more than
-    ``hits_allowed`` times, the stroke weight is raised tenfold and that start re-optimised.
+    ``starts``: name -> schedule (n_blocks, n_s). Each start is optimised for
+    ``screen_maxiter`` L-BFGS-B iterations (default ``maxiter``); the best (by the penalised
+    objective) is then optimised for ``maxiter`` more. It is re-run with :func:`resimulate`; if
+    that run hits the stops more than ``hits_allowed`` times, the stroke weight is raised
+    tenfold and the schedule re-optimised.
     """
     if not starts:
         raise InputError(SOURCE, 'starts', starts, 'must name at least one schedule')
+    screen = int(maxiter if screen_maxiter is None else screen_maxiter)
     say = progress or (lambda text: None)
     outcomes = {}
     best = None
-    for name, initial in starts.items():
-        c, info = optimise_schedule(problem, initial, maxiter=maxiter)
+
+    def record(name, c, info):
         ms, pen = problem.cost_terms(problem.forward(c))
         info.update(initial_rms=float(np.sqrt(problem.reference_ms * info['initial_objective'])),
                     final_rms=float(np.sqrt(ms)), penalty=pen / problem.reference_ms)
         outcomes[name] = info
-        say(f'  start {name}: objective {info["initial_objective"]:.4f} -> '
-            f'{info["objective"]:.4f} (RMS a_z {info["final_rms"]:.4f} m/s^2), '
+        say(f'  {name}: objective {info["initial_objective"]:.4f} -> '
+            f'{info["objective"]:.4f} (full-rate RMS a_z {info["final_rms"]:.4f} m/s^2), '
             f'{info["iterations"]} iterations, {info["seconds"]:.1f} s')
+
+    for name, initial in starts.items():
+        c, info = optimise_schedule(problem, initial, maxiter=screen)
+        record(f'start {name}', c, info)
         if best is None or info['objective'] < best[2]:
             best = (name, c, info['objective'])
     name, c, _ = best
+    if screen < maxiter:
+        c, info = optimise_schedule(problem, c, maxiter=maxiter)
+        record(f'polish of {name}', c, info)
     period = problem.control_every * problem.dt
-    for _ in range(max_weight_raises + 1):
+    for attempt in range(max_weight_raises + 1):
         fig, result = resimulate(problem.model, problem.t, problem.u, problem.ud, c,
                                  problem.control_every, problem.since, output_every=1)
-        if fig.end_stop_hits <= hits_allowed:
+        if fig.end_stop_hits <= hits_allowed or attempt == max_weight_raises:
             break
         problem.stroke_weight *= 10.0
         say(f'  core run hits the stops {fig.end_stop_hits} times: stroke weight '
