@@ -99,8 +99,8 @@ def run_case(name, scenario_name, duration, passive_settings, laws, maxiter, scr
     bound = sab.semi_active_bound(problem, starts, maxiter=maxiter, screen_maxiter=screen,
                                   hits_allowed=hits_allowed,
                                   progress=lambda s: print(s, flush=True))
-    print(f'\n| case | setting | RMS a_z (m/s^2) | change vs best passive | max stroke (mm) | '
-          f'end-stop hits | mean c (N s/m) | time at c_max |')
+    print('\n| case | setting | RMS a_z (m/s^2) | change vs best passive | max stroke (mm) | '
+          'end-stop hits | mean c (N s/m) | time at c_max |')
     print('|---|---|---|---|---|---|---|---|')
     for c, f in passive.items():
         row(name, f'passive c {c:g}' + (' (best)' if c == best_c else ''), f, base)

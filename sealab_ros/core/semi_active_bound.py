@@ -174,7 +174,7 @@ class ScheduleProblem:
         h = m.point_kinematics(cabin.name, cabin.cg).vertical_q
         hM = h @ m.M_inv
         self.accel_x = -np.concatenate([hM @ m.K, hM @ m.C])          # a_c = alpha + this.x
-        self.accel_f = hM @ force_rows.T                              #      + this.f
+        self.accel_f = hM @ force_rows.T                              # + this.f
         self.accel_lin = Qlin @ hM
         # Mode tables: (stroke gain, rate gain, constant) of each element per mode.
         nl = integ.nonlinear
@@ -362,7 +362,6 @@ class ScheduleProblem:
         traj = self.forward(schedule)
         ms, pen = self.cost_terms(traj)
         N, n2, n_s = len(self.t), 2 * self.n, self.n_s
-        steps = np.arange(N - 1)
         # dJ/dx_k (explicit) and dJ/d(dc at sample k) (explicit, via the sample's force).
         z = np.where(self.window, traj.accel, 0.0) * (2.0 / self.n_window)
         gs, gr, _ = self._gains(traj.mode_k, traj.dc)
