@@ -203,27 +203,12 @@ _ENSEMBLES = {}
 def ensemble(vessel):
     """Per-step ensemble-average NEES and NIS of ENSEMBLE_RUNS seeded runs (seeds 1..M: sea,
     IMU draws and noise all independent), with their dims and the time-averages."""
-    from sealab_ros.core import state_ukf
     if vessel in _ENSEMBLES:
         return _ENSEMBLES[vessel]
-    scenario, sea = CASES[vessel]
     nees, nis = [], []
     for seed in range(1, ENSEMBLE_RUNS + 1):
-        sc = load_scenario(scenario)
-        sc = dataclasses.replace(sc, duration=ENSEMBLE_DURATION, seed=seed,
-                                 **({'sea': {**sc.sea, **sea}} if sea else {}))
-        model = sc.model()
-        t, u, ud, _ = sea_record(sc, model)
-        result = simulate(model, t, u, ud, output_every=sc.control_every)
-        dt = sc.control_every * sc.internal_dt
-        mounts = sc.imus or model.mount_names
-        filt, _, _ = state_ukf.make_state_filter(
-            model, dt, u, ud, sc.internal_dt, kind=ENSEMBLE_FILTER[vessel], mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
-        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                    stroke_noise_std=sc.stroke_noise_std,
-                                    stroke_range=(filt.stroke_low, filt.stroke_high))
-        out = sf.run_filter_offline(filt, result, sensors)
+        _, result, out, _, _, _ = filtered_run(vessel, ENSEMBLE_DURATION,
+                                               ENSEMBLE_FILTER[vessel], seed=seed)
         sel = result.t >= SETTLE
         nees.append(out.nees[sel])
         nis.append(out.nis[sel])
@@ -298,12 +283,14 @@ def test_sensor_error_states_are_the_imu_model_terms():
 
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
-def _ukf_run(vessel, duration, kind):
+def filtered_run(vessel, duration, kind, seed=None):
+    """A seeded core run of one CASES vessel through make_state_filter(kind): (model, result,
+    OfflineRun, kind chosen, lift-off fraction, seconds per filter step)."""
     from sealab_ros.core import state_ukf
     import time
     scenario, sea = CASES[vessel]
     sc = load_scenario(scenario)
-    sc = dataclasses.replace(sc, duration=duration,
+    sc = dataclasses.replace(sc, duration=duration, **({'seed': seed} if seed else {}),
                              **({'sea': {**sc.sea, **sea}} if sea else {}))
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
@@ -337,8 +324,8 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
         print(f'\n{vessel}: lift-off fraction {fraction:.3f} -> {chosen}')
         assert chosen == expected
     # On the rescue catamaran (contacts wet) the UKF is the linear filter's equal, and dearer.
-    model, result, out, _, _, ukf_cost = _ukf_run('rescue_catamaran', 8.0, 'ukf')
-    _, _, kf_out, _, _, kf_cost = _ukf_run('rescue_catamaran', 8.0, 'kf')
+    model, result, out, _, _, ukf_cost = filtered_run('rescue_catamaran', 8.0, 'ukf')
+    _, _, kf_out, _, _, kf_cost = filtered_run('rescue_catamaran', 8.0, 'kf')
     cabin = model.dof_index('platform.heave')
     err, kf_err = out.rms_error(cabin, 3.0), kf_out.rms_error(cabin, 3.0)
     rms = float(np.std(result.q[result.t >= 3.0, cabin]))
@@ -358,7 +345,7 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
                    '0.1 m/s^2 off and over-confident (e^2/P 152): the mean contact force the '
                    'sigma points rectify is not the sea\'s')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
-    model, result, out, chosen, _, per_step = _ukf_run('sealab_three_wing', 6.0, 'auto')
+    model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
     cabin = model.dof_index(model.spec.cabin + '.heave')
     err = out.rms_error(cabin, 3.0)
