@@ -237,6 +237,35 @@ def test_ensemble_nees_and_nis_within_95_percent_bands(vessel, request):
     assert e['inside'][1] >= ENSEMBLE_INSIDE, 'NIS'
 
 
+def test_sea_model_of_a_lift_off_sea_fits_the_linear_model_residual():
+    """Where contacts lift off, the linear filter's disturbance is fitted to what the linear
+    model lacks along the core's response (rougher and larger than the sea force); a model
+    the core cannot hold falls back to the sea force instead of stopping the estimator."""
+    sc = dataclasses.replace(load_scenario('rescue_impact_large_heave'), duration=12.0)
+    model = sc.model()
+    _, u, ud, _ = sea_record(sc, model)
+    dt = sc.control_every * sc.internal_dt
+    linear = sf.sea_model_from_record(model, u, ud, sc.internal_dt, step=dt)
+    lifted = sf.sea_model_from_record(model, u, ud, sc.internal_dt, step=dt, nonlinear=True)
+    heave = model.dof_index('pontoon_left.heave')
+    print(f'\npontoon force std {linear.force_std[heave]:.0f} -> {lifted.force_std[heave]:.0f} '
+          f'N, colour {linear.colour_ratio:.2f} -> {lifted.colour_ratio:.2f}')
+    assert lifted.force_std[heave] > 1.5 * linear.force_std[heave]
+    assert lifted.colour_ratio > 5.0 * linear.colour_ratio
+    # The diverging end stop of test_faults: 1e8 N/m at a 5 ms step.
+    stop = {'stiffness': 1.0e8, 'damping': 0.0}
+    overrides = {f'elements.suspension_{side}.{key}': value for side in ('left', 'right')
+                 for key, value in (('end_stop', stop), ('stroke_limits', [-0.002, 0.002]))}
+    sc = dataclasses.replace(load_scenario('default'), duration=3.0, internal_dt=0.005,
+                             vessel_overrides=overrides)
+    model = sc.model()
+    _, u, ud, _ = sea_record(sc, model)
+    assert sf.linear_model_residual(model, u, ud, sc.internal_dt) is None
+    fallback = sf.sea_model_from_record(model, u, ud, sc.internal_dt, nonlinear=True)
+    np.testing.assert_allclose(fallback.force_std,
+                               sf.sea_model_from_record(model, u, ud, sc.internal_dt).force_std)
+
+
 def test_sea_model_is_fitted_to_the_scenario_spectrum():
     """A regular sea gets a narrow resonator, a JONSWAP sea a broader one; the stationary
     prior solves the process model's Lyapunov equation."""

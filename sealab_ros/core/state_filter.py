@@ -963,13 +963,22 @@ def linear_model_residual(model, u, ud, dt, window=RESIDUAL_WINDOW):
     """``M q'' + C q' + K q`` along the core's own (nonlinear) response to the first
     ``window`` seconds of a sea record: the generalised force the linear model needs to follow
     the plant. Where every contact stays wet and no end stop is met it is the sea force
-    ``E_u u + E_v u'``; with contacts lifting off it adds what they rectify and slam."""
+    ``E_u u + E_v u'``; with contacts lifting off it adds what they rectify and slam.
+
+    Returns None where that response does not stay finite (a model the core's stepping
+    cannot hold: the plant will report it; the filter then fits the sea force alone).
+    """
     from sealab_ros.core.simulate import simulate
     keep = min(len(u), max(2, int(round(window / dt)) + 1))
     t = np.arange(keep) * dt
-    result = simulate(model, t, np.asarray(u, float)[:keep], np.asarray(ud, float)[:keep],
-                      output_every=1)
-    return result.a @ model.M.T + result.v @ model.C.T + result.q @ model.K.T
+    with np.errstate(over='ignore', invalid='ignore'):
+        try:
+            result = simulate(model, t, np.asarray(u, float)[:keep],
+                              np.asarray(ud, float)[:keep], output_every=1)
+        except (InputError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+            return None
+        residual = result.a @ model.M.T + result.v @ model.C.T + result.q @ model.K.T
+    return residual if np.all(np.isfinite(residual)) else None
 
 
 def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, nonlinear=False):
@@ -989,8 +998,8 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     ``nonlinear``: fit to :func:`linear_model_residual` instead (for a sea in which contacts
     lift off: the linear filter's ``d`` must carry what the linear model leaves out).
     """
-    if nonlinear:
-        force = linear_model_residual(model, u, ud, dt)
+    force = linear_model_residual(model, u, ud, dt) if nonlinear else None
+    if force is not None:
         sigma = force.std(axis=0)
     else:
         force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
