@@ -110,6 +110,50 @@ def test_cabin_heave_and_pitch_frequencies_match_closed_form():
     assert shapes == {'cabin.heave', 'cabin.pitch'}
 
 
+def welded_cabin_boat(height, hull_mass=10.0, cabin_mass=5.0, hull_inertia=1.0):
+    """A hull on two ground springs carrying a point-mass cabin welded ``height`` above its cg.
+
+    Symmetric about the cg, so heave and pitch are uncoupled: the pitch mode is
+    sqrt(2 k l^2 / I) with I the pitch inertia about the combined cg.
+    """
+    return {
+        'name': 'welded_cabin',
+        'bodies': {'hull': {'mass': hull_mass, 'inertia': {'pitch': hull_inertia},
+                            'dofs': ['heave', 'pitch']},
+                   'cabin': {'mass': cabin_mass, 'cg': [0.0, 0.0, height], 'dofs': ['heave']}},
+        'points': {'bow': {'body': 'hull', 'at': [0.3, 0.0, 0.0]},
+                   'stern': {'body': 'hull', 'at': [-0.3, 0.0, 0.0]}},
+        'elements': [{'type': 'suspension', 'name': name, 'upper': name, 'lower': 'ground',
+                      'stiffness': 1000.0, 'damping': 0.0} for name in ('bow', 'stern')],
+        'rigid_joins': [{'body': 'cabin', 'to': 'hull'}],
+    }
+
+
+def test_welded_cabin_pitches_about_the_combined_cg():
+    # Surge free and condensed out: pitch inertia I_h + I_c + m_h m_c / (m_h + m_c) h^2
+    # (the parallel-axis term about the combined cg), the point-mass cabin having I_c = 0.
+    m_h, m_c, I_h, h = 10.0, 5.0, 1.0, 0.5
+    model = VesselModel(parse_vessel(welded_cabin_boat(h, m_h, m_c, I_h), source='welded'))
+    pitch = model.dof_labels.index('hull.pitch')
+    heave = model.dof_labels.index('hull.heave')
+    inertia = I_h + m_h * m_c / (m_h + m_c) * h ** 2
+    assert model.M[pitch, pitch] == pytest.approx(inertia, rel=1e-12)
+    assert model.M[heave, heave] == m_h + m_c and model.M[heave, pitch] == 0.0
+    lowest = modes(model)[0]
+    assert lowest.dominant_dof == 'hull.pitch'
+    assert lowest.natural_frequency_hz * 2 * np.pi == pytest.approx(
+        np.sqrt(2 * 1000.0 * 0.3 ** 2 / inertia), rel=1e-9)
+
+
+def test_body_welded_at_the_carrier_cg_changes_nothing():
+    welded = VesselModel(parse_vessel(welded_cabin_boat(0.0), source='welded at the cg'))
+    merged = welded_cabin_boat(0.0, hull_mass=15.0)
+    del merged['bodies']['cabin'], merged['rigid_joins']
+    alone = VesselModel(parse_vessel(merged, source='one body of the same mass'))
+    np.testing.assert_array_equal(welded.M, alone.M)
+    np.testing.assert_array_equal(welded.M, np.diag([15.0, 1.0]))
+
+
 def undamped(name):
     raw = raw_vessel(name)
     for element in raw['elements']:

@@ -315,6 +315,7 @@ class VesselModel:
             M += body.mass * np.outer(kin.vertical_q, kin.vertical_q)
             M += body.roll_inertia * np.outer(kin.roll_q, kin.roll_q)
             M += body.pitch_inertia * np.outer(kin.pitch_q, kin.pitch_q)
+        M += self._horizontal_inertia()
         for rows, p in self.hydro:
             M += rows.T @ p['added_mass'] @ rows
         for i in range(len(self.foil_names)):
@@ -343,6 +344,52 @@ class VesselModel:
         self._C_base = C + C_u
         self._E_u_base = E_u
         self._E_v_base = E_v
+
+    def _horizontal_inertia(self):
+        """Mass matrix of the horizontal motion of the cgs, with surge and sway free.
+
+        A body welded (rigid join) or ball-jointed to a carrier a height ``dz`` away from the
+        carrier's cg moves horizontally when the carrier pitches or rolls: its cg surges by
+        ``s_b q`` with ``s_b = dz pitch_q`` (sways with ``-dz roll_q``; point_kinematics). The
+        model has no surge or sway dofs; the craft floats free in them and is horizontally
+        rigid (the suspensions are vertical), so every body shares one hidden surge ``X`` and
+        body b surges by ``X + s_b q``. Its kinetic energy
+
+            T_x = 1/2 sum_b m_b (X' + s_b q')^2
+
+        is least, for given q', at ``X' = -(sum_b m_b s_b q') / m`` (``m = sum_b m_b``: the
+        horizontal momentum of the free coordinate is zero), and there it is
+
+            T_x = 1/2 q'^T [sum_b m_b s_b^T s_b - (sum_b m_b s_b)^T (sum_b m_b s_b) / m] q',
+
+        the Schur complement of the (X, q) mass matrix in X (Goldstein, Classical Mechanics,
+        3rd ed., sec. 1.4 and 6.1: an ignorable coordinate with no applied force eliminated).
+        For a hull and a cabin welded a height h above its cg it adds
+        ``m_h m_c / (m_h + m_c) h^2`` to the pitch inertia: pitch about the combined cg, as the
+        two-dof heave-pitch seakeeping model has it (Faltinsen 1990, ch. 2 and 7). A body
+        carried by itself with its cg at its own reference has ``s_b = 0`` and adds nothing.
+
+        Left out: bodies whose motion is driven (prescribed; already out of M) and those
+        carried by a driven body; the hydrodynamic and foil added masses (vertical only).
+        """
+        surge = []
+        sway = []
+        masses = []
+        for body in self.spec.bodies:
+            if self.spec.body(self.carrier[body.name]).driven:
+                continue
+            kin = self.point_kinematics(body.name, body.cg)
+            surge.append(kin.surge_q)
+            sway.append(kin.sway_q)
+            masses.append(body.mass)
+        M = np.zeros((self.n, self.n))
+        if not masses:
+            return M
+        masses = np.asarray(masses)
+        for rows in (np.array(surge), np.array(sway)):
+            momentum = masses @ rows                 # sum_b m_b s_b
+            M += rows.T @ (masses[:, None] * rows) - np.outer(momentum, momentum) / masses.sum()
+        return M
 
     def contact_matrices(self, active):
         """(C, K, E_u, E_v) of the water contacts in ``active`` at the reference speed."""
