@@ -351,26 +351,28 @@ class VesselModel:
         A body welded (rigid join) or ball-jointed to a carrier a height ``dz`` away from the
         carrier's cg moves horizontally when the carrier pitches or rolls: its cg surges by
         ``s_b q`` with ``s_b = dz pitch_q`` (sways with ``-dz roll_q``; point_kinematics). The
-        model has no surge or sway dofs; the craft floats free in them and is horizontally
-        rigid (the suspensions are vertical), so every body shares one hidden surge ``X`` and
-        body b surges by ``X + s_b q``. Its kinetic energy
+        model has no surge or sway dofs; the craft floats free in them and is taken as
+        horizontally rigid (every element is vertical), so all bodies share one hidden surge
+        ``X`` and body b surges by ``X + s_b q``. Its kinetic energy
 
             T_x = 1/2 sum_b m_b (X' + s_b q')^2
 
-        is least, for given q', at ``X' = -(sum_b m_b s_b q') / m`` (``m = sum_b m_b``: the
-        horizontal momentum of the free coordinate is zero), and there it is
+        has no force on X (no horizontal element): X is cyclic and its momentum
+        ``m X' + sum_b m_b s_b q'`` (``m = sum_b m_b``) stays zero from rest. Eliminating it
+        (Routh's procedure; Goldstein, Classical Mechanics, 3rd ed., sec. 8.3) is minimising
+        T_x over X': ``X' = -(sum_b m_b s_b q') / m``, leaving
 
             T_x = 1/2 q'^T [sum_b m_b s_b^T s_b - (sum_b m_b s_b)^T (sum_b m_b s_b) / m] q',
 
-        the Schur complement of the (X, q) mass matrix in X (Goldstein, Classical Mechanics,
-        3rd ed., sec. 1.4 and 6.1: an ignorable coordinate with no applied force eliminated).
-        For a hull and a cabin welded a height h above its cg it adds
-        ``m_h m_c / (m_h + m_c) h^2`` to the pitch inertia: pitch about the combined cg, as the
-        two-dof heave-pitch seakeeping model has it (Faltinsen 1990, ch. 2 and 7). A body
-        carried by itself with its cg at its own reference has ``s_b = 0`` and adds nothing.
+        the Schur complement in X of the (X, q) mass matrix; the same for sway. For a hull and
+        a cabin welded a height h above its cg it adds ``m_h m_c / (m_h + m_c) h^2`` to the
+        pitch inertia: pitch about the combined cg, as in the heave-pitch seakeeping equations
+        (Faltinsen, Sea Loads on Ships and Offshore Structures, 1990, ch. 2). A body carried by
+        itself with its cg at its own reference has ``s_b = 0`` and adds exactly nothing.
 
-        Left out: bodies whose motion is driven (prescribed; already out of M) and those
-        carried by a driven body; the hydrodynamic and foil added masses (vertical only).
+        Left out of the sums: driven bodies and bodies carried by one (their motion is
+        prescribed and already out of M; the driven body's own surge is not modelled, so its
+        mass does not resist X either), and the hydrodynamic and foil added masses (vertical).
         """
         surge = []
         sway = []
