@@ -154,6 +154,16 @@ def test_body_welded_at_the_carrier_cg_changes_nothing():
     np.testing.assert_array_equal(welded.M, np.diag([15.0, 1.0]))
 
 
+def test_rigid_catamaran_rolls_about_the_combined_cg():
+    # Pontoons welded 0.55 m below the platform cg: sway condensed out the same way as surge.
+    model = build_model('rescue_catamaran:rigid')
+    roll = model.dof_labels.index('platform.roll')
+    pontoons, platform = 2 * 53.5, 43.0
+    combined_cg_term = platform * pontoons / (platform + pontoons) * 0.55 ** 2
+    inertia = 22.25 + pontoons * 0.815 ** 2 + combined_cg_term
+    assert model.M[roll, roll] == pytest.approx(inertia, rel=1e-12)
+
+
 def undamped(name):
     raw = raw_vessel(name)
     for element in raw['elements']:
