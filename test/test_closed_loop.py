@@ -33,3 +33,25 @@ def test_best_law_from_estimated_states_beats_best_passive():
     assert np.all(result.damping >= model.sus_c_min) and np.all(result.damping <= model.sus_c_max)
     assert np.all(dissipated_power(result.damping, result.stroke_rate) <= 0.0)
     assert law.heave_rate_error < 0.02
+
+
+def test_constant_damping_outside_the_damper_range_is_refused_and_a_law_saturates():
+    """A constant damping argument outside [c_min, c_max] would run silently at the range's
+    end: refused, naming the value and the range. A controller's command saturates (the
+    valve's limit)."""
+    import pytest
+    from sealab_ros.core.errors import InputError
+    from sealab_ros.core.simulate import simulate
+    sc = dataclasses.replace(load_scenario('default'), duration=1.0)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    high = model.sus_c_max + 1.0
+    with pytest.raises(InputError, match='range') as refused:
+        simulate(model, t, u, ud, damping=high)
+    assert str(float(high[0])) in str(refused.value)
+    inside = simulate(model, t, u, ud, damping=model.sus_c_max, output_every=10)
+    saturated = simulate(model, t, u, ud, output_every=10, control_every=sc.control_every,
+                         controller=lambda t, x, state: 10.0 * model.sus_c_max)
+    np.testing.assert_array_equal(saturated.damping, np.broadcast_to(
+        model.sus_c_max, saturated.damping.shape))
+    np.testing.assert_allclose(saturated.q, inside.q, rtol=1e-9, atol=1e-12)

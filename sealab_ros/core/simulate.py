@@ -101,7 +101,7 @@ def simulate(model, t, u, ud, dt=None, method='exact', damping=None, speed=None,
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(ud))):
         raise InputError(model.source, 'inputs', 'NaN or inf', 'must be finite')
     if damping is not None:
-        damping = _check_damping(model, damping)
+        damping = _check_damping(model, damping, saturate=False)
     if speed is not None:
         speed = np.broadcast_to(np.asarray(speed, float), t.shape)
         if not np.all(np.isfinite(speed)) or np.any(speed < 0):
@@ -151,12 +151,19 @@ def simulate(model, t, u, ud, dt=None, method='exact', damping=None, speed=None,
                     int(output_every), dt)
 
 
-def _check_damping(model, damping):
+def _check_damping(model, damping, saturate=True):
+    """The damping command as an array. A controller's command saturates at the damper's
+    range (what the valve does); a constant ``damping`` argument outside it is refused: it
+    would otherwise run silently at another value than asked."""
     c = np.asarray(damping, float).reshape(-1)
     if c.shape != (model.n_suspensions,) or not np.all(np.isfinite(c)):
         raise InputError(model.source, 'damping', damping,
                          f'must be {model.n_suspensions} finite values for '
                          f'{model.suspension_names}')
+    if not saturate and (np.any(c < model.sus_c_min) or np.any(c > model.sus_c_max)):
+        raise InputError(model.source, 'damping', c.tolist(),
+                         f'must lie in the dampers\' range [{model.sus_c_min.tolist()}, '
+                         f'{model.sus_c_max.tolist()}] N s/m for {model.suspension_names}')
     return np.clip(c, model.sus_c_min, model.sus_c_max)
 
 
