@@ -308,31 +308,57 @@ def vec(v):
     return [v.x, v.y, v.z]
 
 
+#: Truth samples at most sent one at a time before the first measurement comes back.
+WARMUP_MAX = 40
+
+
 def exchange(peer, processes, place, tmp_path, mount, params, n, nan_at=()):
-    """Start imu_sensor, publish n truth messages, return (sent, received, process)."""
+    """Start imu_sensor, publish n truth messages, return (sent, received, process, warm-up).
+
+    Discovery is not symmetric: this listener can see the node's publisher before that
+    publisher has matched the listener, and a reliable volatile sample written meanwhile is
+    never delivered. So warm-up truth samples go one at a time until a measurement comes back
+    (the truth publisher's own match is checked on its side, so the node has them all); the n
+    test samples follow. ``warm-up`` is the list of those samples (the node's seeded stream
+    began with them); ``received`` holds the measurements of the test samples only.
+    """
     from sensor_msgs.msg import Imu
     from sealab_ros.nodes.common import RELIABLE_QOS
     scenario = load_scenario(SCENARIO)
     node = start(processes, place, tmp_path, 'imu_sensor', f'scenario:={SCENARIO}',
                  f'mount:={mount}', *params)
-    peer.listen(Imu, topics.imu_measured(mount), RELIABLE_QOS)
+    measured = topics.imu_measured(mount)
+    peer.listen(Imu, measured, RELIABLE_QOS)
     truth = peer.node.create_publisher(Imu, topics.imu_truth(mount), RELIABLE_QOS)
     expect(lambda: truth.get_subscription_count() > 0, START_TIMEOUT,
            'imu_sensor to subscribe to the truth', node)
-    expect(lambda: peer.node.count_publishers(topics.imu_measured(mount)) > 0, WAIT,
+    expect(lambda: peer.node.count_publishers(measured) > 0, WAIT,
            'imu_sensor to publish', node)
-    sent = truth_messages(mount, n, 1.0 / scenario.control_rate, nan_at)
+    stream = truth_messages(mount, WARMUP_MAX + n, 1.0 / scenario.control_rate)
+    warm = 0
+    while warm < WARMUP_MAX and peer.count(measured) == 0:
+        truth.publish(stream[warm])
+        warm += 1
+        wait_for(lambda: peer.count(measured) > 0, 0.25)
+    expect(lambda: peer.count(measured) > 0, WAIT, 'a first measurement', node)
+    sent = stream[warm:warm + n]
+    for k in nan_at:
+        sent[k].linear_acceleration.y = math.nan
     for msg in sent:
         truth.publish(msg)
+    first = topics.stamp_ns(sent[0].header.stamp)
+
+    def received():
+        return [m for m in peer.messages(measured) if topics.stamp_ns(m.header.stamp) >= first]
     expected = n - len(nan_at)
-    expect(lambda: peer.count(topics.imu_measured(mount)) >= expected, WAIT,
-           f'{expected} measurements', node)
-    return sent, peer.messages(topics.imu_measured(mount)), node
+    expect(lambda: len(received()) >= expected, WAIT, f'{expected} measurements', node)
+    return sent, received(), node, stream[:warm]
 
 
 def test_ideal_imu_passes_the_truth_through(peer, processes, place, tmp_path):
     mount = 'platform_imu'
-    sent, got, node = exchange(peer, processes, place, tmp_path, mount, ['preset:=ideal'], 30)
+    sent, got, node, _ = exchange(peer, processes, place, tmp_path, mount, ['preset:=ideal'],
+                                  30)
     assert len(got) == len(sent)
     for truth, measured in zip(sent, got):
         assert measured.header.stamp == truth.header.stamp
@@ -354,20 +380,23 @@ def test_mems_imu_is_seeded_filled_and_rejects_nan(peer, processes, place, tmp_p
     mount = 'pontoon_left_imu'
     peer.listen(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
     n, nan_at = 40, (17,)
-    sent, got, node = exchange(peer, processes, place, tmp_path, mount,
-                               ['preset:=mems_16g'], n, nan_at)
+    sent, got, node, warm = exchange(peer, processes, place, tmp_path, mount,
+                                     ['preset:=mems_16g'], n, nan_at)
     valid = [msg for k, msg in enumerate(sent) if k not in nan_at]
     assert len(got) == len(valid), 'the NaN sample was passed on'
     assert [m.header.stamp for m in got] == [m.header.stamp for m in valid]
-    # Default seed: scenario seed * 1000 + index of the mount; the same stream offline.
+    # Default seed: scenario seed * 1000 + index of the mount; the same stream offline (it
+    # began with the warm-up samples).
     rate = scenario.control_rate
     model = ImuModel.preset('mems_16g', input_rate_hz=rate, output_rate_hz=rate,
                             seed=scenario.seed * 1000 + mounts.index(mount))
-    offline = model.simulate([vec(m.linear_acceleration) for m in valid],
-                             [vec(m.angular_velocity) for m in valid])
+    fed = warm + valid
+    offline = model.simulate([vec(m.linear_acceleration) for m in fed],
+                             [vec(m.angular_velocity) for m in fed])
     measured_f = np.array([vec(m.linear_acceleration) for m in got])
     measured_w = np.array([vec(m.angular_velocity) for m in got])
-    assert np.array_equal(measured_f, offline.accel) and np.array_equal(measured_w, offline.gyro)
+    assert np.array_equal(measured_f, offline.accel[len(warm):]) and \
+        np.array_equal(measured_w, offline.gyro[len(warm):])
     assert not np.array_equal(measured_f, [vec(m.linear_acceleration) for m in valid])
     covariance = imu_covariance(model)
     for msg in got:
@@ -382,13 +411,15 @@ def test_mems_imu_is_seeded_filled_and_rejects_nan(peer, processes, place, tmp_p
             for status in array.status:
                 values = {kv.key: kv.value for kv in status.values}
                 if status.hardware_id == f'{place.namespace}/imu_sensor' and \
-                        values.get('received') == str(n):
+                        values.get('received') == str(len(warm) + n):
                     return status
         return None
-    expect(report_of_all, WAIT, f'a /diagnostics report with received = {n}', node)
+    expect(report_of_all, WAIT, f'a /diagnostics report with received = {len(warm) + n}',
+           node)
     status = report_of_all()
     values = {kv.key: kv.value for kv in status.values}
-    assert values['rejected'] == '1' and values['published'] == str(n - len(nan_at))
+    assert values['rejected'] == '1' and \
+        values['published'] == str(len(warm) + n - len(nan_at))
     assert values['mount'] == mount and values['preset'] == 'mems_16g'
     assert stop_cleanly(node) == 0, node.text()
 
