@@ -450,8 +450,30 @@ def _run_node(node_factory, args, multithreaded):
         if executor is not None:
             executor.shutdown()
         if node is not None:
+            _wait_for_acks(node)
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+#: Longest wait (s) at a node's stop for its matched readers to acknowledge what it published.
+STOP_ACK_TIMEOUT = 0.5
+
+
+def _wait_for_acks(node, timeout=STOP_ACK_TIMEOUT):
+    """Bounded wait, at a stop, until every matched reader has acknowledged each of the node's
+    publishers' samples: a reliable volatile sample still in flight when the writer is destroyed
+    is lost (the recorder missed the last IMU message of a run). Readers already gone are no
+    longer matched and cost nothing."""
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    try:
+        for publisher in list(node.publishers):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            publisher.wait_for_all_acked(Duration(seconds=left))
+    except Exception:  # noqa: BLE001 - a context already shut down: nothing left to deliver
+        return
 
 
 def _program_name(node_factory):
