@@ -124,8 +124,9 @@ DRIFT_TIME = 10.0
 #: How the scale-factor/misalignment states are fused: 'consider' (Schmidt: carried in the
 #: covariance, never corrected) or 'estimate' (EKF-corrected).
 SENSOR_ERROR_UPDATES = ('consider', 'estimate')
-#: Seconds of a sea record simulated for the nonlinear sea-model fit (linear_model_residual).
-RESIDUAL_WINDOW = 60.0
+#: Seconds of a sea record simulated for the nonlinear sea-model fit (linear_model_residual):
+#: the Welch window; a restarted estimator pays it again (0.7 s on the default scenario).
+RESIDUAL_WINDOW = 20.0
 #: Blocks of n states with dynamics: q, q', xi, d, eta, eta', e, e'.
 MOTION_BLOCKS = 8
 #: Start-up priors: 'rest' (the plant starts at rest at equilibrium and the sea ramps in, as a
