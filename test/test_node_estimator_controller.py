@@ -454,14 +454,14 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     from sensor_msgs.msg import Imu, JointState
     from sealab_ros.core import state_filter as sf
     from sealab_ros.core import state_ukf
-    from sealab_ros.core.scenario import load_scenario, sea_record
+    from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
     from sealab_ros.core.simulate import simulate
     from sealab_ros.nodes.common import RELIABLE_QOS
     from sealab_ros.nodes.topics import joint_state
 
     scenario = load_scenario('default')
     model = scenario.model()
-    _, u_full, ud_full, _ = sea_record(scenario, model)
+    _, u_full, ud_full, _ = design_sea_record(scenario, model)
     short = dataclasses.replace(scenario, duration=STATE_STAMPS * T)
     t, u, ud, _ = sea_record(short, model)
     result = simulate(model, t, u, ud, output_every=short.control_every)

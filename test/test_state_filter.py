@@ -16,7 +16,7 @@ import scipy.linalg
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter
-from sealab_ros.core.scenario import load_scenario, sea_record
+from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
 from sealab_ros.core.simulate import simulate
 
 SETTLE = 10.0
@@ -42,7 +42,8 @@ def setup(scenario_name, sea=None, duration=DURATION, **filter_args):
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
     dt = sc.control_every * sc.internal_dt
-    sea = sf.sea_model_from_record(model, u, ud, sc.internal_dt, step=dt,
+    _, design_u, design_ud, _ = design_sea_record(sc, model)   # the sea state, not this sea
+    sea = sf.sea_model_from_record(model, design_u, design_ud, sc.internal_dt, step=dt,
                                    accel_noise_std=sf.accel_noise_std(sc.imu_preset, dt))
     mounts = sc.imus or model.mount_names
     filter_args.setdefault('wave_damping_ratio', sea.damping_ratio)
@@ -148,20 +149,22 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'fridsma_cabin': 'NEES 27.9 above [21.2, 27.0] (22 independent samples, dim 24): the hull '
-                     'gyro bias is over-confident (e^2/P 6); with the scale factors EKF-'
-                     'estimated instead of considered it is 24.3, inside',
-    'sealab_three_wing': 'NEES 162: the skids leave the water; the linear filter cannot follow '
-                         'and the drift and sensor-error states absorb the contact forces',
+    'fridsma_cabin': 'NEES 27.2 above [21.4, 26.7] (26 independent samples, dim 24): the hull '
+                     'gyro bias is over-confident (e^2/P 6.2); with the scale factors EKF-'
+                     'estimated instead of considered it is 23.9, inside',
+    'sealab_three_wing': 'NEES 30.7 above [15.3, 25.4]: the skids leave the water; the linear '
+                         'filter cannot follow and the drift and sensor-error states absorb '
+                         'the contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 7.11 below [7.88, 8.12] (3988 independent): the considered scale '
-                     'factors are one draw per run (cabin x y^2/S 0.6, hull x 1.3), and the '
-                     'hull z innovations are below S (0.6)',
-    'rescue_catamaran': 'NIS 6.60 below [6.88, 7.12] (3787 independent): platform y and z '
-                        'read y^2/S 0.75-0.8 (the considered scale factors\' one draw; the '
-                        'disturbance floor on the platform dofs)',
-    'sealab_three_wing': 'NIS 10.1 above [6.87, 7.13]: contacts lifting off (not linear)',
+    'fridsma_cabin': 'NIS 7.39 below [7.88, 8.12] (4111 independent): the considered scale '
+                     'factors are one draw per run (cabin x y^2/S 0.62, hull x 1.34), and the '
+                     'hull z innovations are below S (0.77)',
+    'rescue_catamaran': 'NIS 6.52 below [6.89, 7.11] (4129 independent): platform y and z '
+                        'read y^2/S 0.77 and 0.76, the pontoons 1.00-1.05',
+    'sealab_three_wing': 'NIS 3.22 below [6.91, 7.09]: contacts lifting off (not linear); '
+                         'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
+                         'the spectral one)',
 }
 
 
@@ -193,8 +196,8 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
-    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 238 (dim 20), 0 % of steps in its band; '
-                         'NIS 6.24, 79 % in band: skids lifting off, the absolute heave ~10 mm '
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 229 (dim 20), 0 % of steps in its band; '
+                         'NIS 5.91, 75 % in band: skids lifting off, the absolute heave ~10 mm '
                          'off',
 }
 _ENSEMBLES = {}
@@ -292,6 +295,66 @@ def test_sea_model_is_fitted_to_the_scenario_spectrum():
         sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, initial='somewhere')
 
 
+def test_sea_force_fit_recovers_a_known_resonator():
+    """Maximum likelihood on a record drawn from the model itself (zeta 0.1, corner 5 w0,
+    read with a small noise) gives its zeta and corner back; the spectral half-power band of
+    the same record is what the joint fit improves on."""
+    from filterpy.common import van_loan_discretization
+    w0, zeta, ratio, sigma, step = 2.0, 0.1, 5.0, 300.0, 0.005
+    wc = ratio * w0
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
+    G = np.zeros((4, 4))
+    G[3, 3] = math.sqrt(4.0 * wc ** 3)
+    F, Q = van_loan_discretization(A, G, step)
+    Q *= (sigma / math.sqrt(sf.wave_force_covariance(w0, zeta, wc)[1, 1])) ** 2
+    rng = np.random.default_rng(7)
+    n = int(600.0 / step)
+    noise = rng.multivariate_normal(np.zeros(4), 0.5 * (Q + Q.T), size=n)
+    x = np.zeros(4)
+    force = np.empty(n)
+    for k in range(n):
+        x = F @ x + noise[k]
+        force[k] = x[1]
+    force_noise = 0.01 * sigma
+    force = (force + force_noise * rng.standard_normal(n))[:, None]
+    w0_fit, zeta_spectral = sf.resonance_fit(force, step)
+    zeta_fit, ratio_fit = sf.sea_force_fit(force, step, step, w0, zeta_spectral, [force_noise])
+    print(f'\nknown zeta 0.1, corner 5 w0: spectral zeta {zeta_spectral:.3f} (peak {w0_fit:.2f} '
+          f'rad/s), fitted zeta {zeta_fit:.3f}, corner {ratio_fit:.2f} w0')
+    assert zeta_fit == pytest.approx(zeta, rel=0.2)
+    assert ratio_fit == pytest.approx(ratio, rel=0.2)
+    assert abs(zeta_fit - zeta) < abs(zeta_spectral - zeta)
+    # Without the joint fit only the corner moves.
+    kept, _ = sf.sea_force_fit(force, step, step, w0, 0.3, [force_noise], fit_damping=False)
+    assert kept == 0.3
+
+
+def test_design_sea_is_the_sea_state_not_the_plants_realisation():
+    """The estimator's design sea: a random sea's spectrum from an independent seed (neither
+    the run's seed nor another run's), at least DESIGN_RECORD_MIN long; a regular sea is its
+    own."""
+    from sealab_ros.core import scenario as scenario_mod
+    sc = dataclasses.replace(load_scenario('default'), duration=30.0)
+    model = sc.model()
+    _, u, _, _ = sea_record(sc, model)
+    t_design, u_design, _, _ = design_sea_record(sc, model)
+    assert t_design[-1] >= scenario_mod.DESIGN_RECORD_MIN - sc.internal_dt
+    assert scenario_mod.design_seed(sc.seed) not in range(0, 1000)
+    # Another realisation of the same variance (over the steady part): the same record would
+    # differ by nothing, an independent one by sqrt(2) std.
+    steady = slice(int(10.0 / sc.internal_dt), len(u))
+    a, b = u[steady, 0], u_design[steady, 0]
+    assert np.std(a - b) > np.std(a)
+    assert np.std(b) == pytest.approx(np.std(a), rel=0.25)
+    again = design_sea_record(sc, model)[1]
+    np.testing.assert_array_equal(again, u_design)          # seeded: reproducible
+    regular = dataclasses.replace(load_scenario('fridsma_regular_head'), duration=5.0)
+    model = regular.model()
+    np.testing.assert_array_equal(design_sea_record(regular, model)[1],
+                                  sea_record(regular, model)[1])
+
+
 def test_sensor_error_states_are_the_imu_model_terms():
     """The scale-factor / misalignment states: their truth is the ImuModel's own transform,
     and the linearised rows read T f (the EKF form)."""
@@ -326,8 +389,10 @@ def filtered_run(vessel, duration, kind, seed=None):
     result = simulate(model, t, u, ud, output_every=sc.control_every)
     dt = sc.control_every * sc.internal_dt
     mounts = sc.imus or model.mount_names
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
     filt, chosen, fraction = state_ukf.make_state_filter(
-        model, dt, u, ud, sc.internal_dt, kind=kind, mounts=mounts, imu=sc.imu_preset,
+        model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
+        imu=sc.imu_preset,
         stroke_noise_std=sc.stroke_noise_std)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std,
@@ -347,7 +412,7 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
         sc = dataclasses.replace(sc, duration=20.0,
                                  **({'sea': {**sc.sea, **sea}} if sea else {}))
         model = sc.model()
-        _, u, ud, _ = sea_record(sc, model)
+        _, u, ud, _ = design_sea_record(sc, model)
         fraction = state_ukf.lift_off_fraction(model, u, ud, sc.internal_dt)
         chosen = 'ukf' if fraction > state_ukf.LIFT_OFF_FRACTION else 'kf'
         print(f'\n{vessel}: lift-off fraction {fraction:.3f} -> {chosen}')
@@ -367,12 +432,11 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert ukf_cost > kf_cost
 
 
-@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable and far '
-                   'nearer consistency than the KF (60 s: NEES 353 vs 5536, NIS 6.0 vs 10.7 of '
-                   'dim 7), but the absolute heave is off by ~10 mm (heave rms error 11.2 mm '
-                   'of 5.1 mm in 6 s, 11.0 of 7.2 in 60 s) with the hull z accelerometer bias '
-                   '0.1 m/s^2 off and over-confident (e^2/P 152): the mean contact force the '
-                   'sigma points rectify is not the sea\'s')
+@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (60 s: '
+                   'NEES 345 of dim 20, NIS 5.91 of dim 7), but the absolute heave is off by '
+                   '~10 mm (heave rms error 8.9 mm of 5.1 mm in 6 s, 12.6 of 7.2 in 60 s) with '
+                   'the hull z accelerometer bias over-confident (e^2/P 154): the mean contact '
+                   'force the sigma points rectify is not the sea\'s')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
@@ -415,9 +479,11 @@ def test_dropout_predicts_only_and_covariance_grows():
     gap = np.flatnonzero(drop)
     assert np.all(out.nis_dim[gap] == 0)
     assert np.all(np.diff(var[gap]) > 0)          # predict only: the covariance grows
-    assert var[gap[-1]] > 20 * var[gap[0] - 1]
-    after = gap[-1] + 200                          # 1 s after the gap: fused again
-    assert var[after] < 0.1 * var[gap[-1]]
+    # A 1 s outage of every sensor: the growth is the process model's (8.9x here; the
+    # fitted regular-sea resonator brings little new force per step).
+    assert var[gap[-1]] > 5 * var[gap[0] - 1]
+    after = gap[-1] + 200                          # 1 s after the gap: fused again,
+    assert var[after] < 1.5 * var[gap[0] - 1]      # back near its level before the gap
     err = np.abs(out.x[:, cabin] - result.q[:, cabin])
     print(f'\ndropout of 1 s: cabin heave std {np.sqrt(var[gap[0] - 1]) * 1e3:.2f} mm before, '
           f'{np.sqrt(var[gap[-1]]) * 1e3:.2f} mm at its end, {np.sqrt(var[after]) * 1e3:.2f} mm '
@@ -689,7 +755,7 @@ def test_start_up_from_rest_keeps_the_biases_out_of_the_absolute_heave():
     sea force and the share integrates into the absolute heave. 7 s, default scenario."""
     sc = load_scenario('default')
     model = sc.model()
-    _, u_full, ud_full, _ = sea_record(sc, model)
+    _, u_full, ud_full, _ = design_sea_record(sc, model)
     short = dataclasses.replace(sc, duration=7.0)
     t, u, ud, _ = sea_record(short, model)
     result = simulate(model, t, u, ud, output_every=short.control_every)

@@ -26,6 +26,7 @@ import numpy as np
 from sealab_ros.core.damper_laws import DamperActuator, DamperState, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
+from sealab_ros.core.scenario import design_sea_record
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core import state_ukf
@@ -111,10 +112,14 @@ class Controller:
                       else model.mount_names)
             preset = scenario.imu_preset if scenario is not None else 'mems_16g'
             noise = scenario.stroke_noise_std if scenario is not None else 0.001
-            # The linear filter as the state_estimator node builds it (sea model fitted to
-            # the record).
+            # The linear filter as the state_estimator node builds it: its sea model fitted to
+            # the scenario's design sea (the sea state, not this realisation); without a
+            # scenario, to the record itself.
+            design_u, design_ud = ((u, ud) if scenario is None
+                                   else design_sea_record(scenario, model)[1:3])
             self.filter, _, _ = state_ukf.make_state_filter(
-                model, self.period, u, ud, internal_dt, kind='kf', mounts=mounts, imu=preset,
+                model, self.period, design_u, design_ud, internal_dt, kind='kf',
+                mounts=mounts, imu=preset,
                 stroke_noise_std=noise, **(filter_args or {}))
             self.sensors = sf.SensorEmulator(
                 model, 1.0 / self.period, mounts, preset, seed=seed, stroke_noise_std=noise,

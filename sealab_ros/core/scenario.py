@@ -277,6 +277,35 @@ def sea_record(scenario, model, t=None):
     return t, u, ud, field
 
 
+#: The estimator knows the sea state (spectrum, heading, speed: what a forecast or a wave buoy
+#: gives), not the realisation the plant meets: its sea model is fitted to a record of the
+#: same spectrum drawn from an independent seed stream (design_sea_record), at least
+#: DESIGN_RECORD_MIN seconds long so its spectrum and step statistics are averaged.
+DESIGN_SEED_STREAM = 0x5EA5EED
+DESIGN_RECORD_MIN = 120.0
+
+
+def design_seed(seed):
+    """The seed of the design sea of a scenario whose sea has ``seed``: a separate stream of
+    numpy's SeedSequence, so it is neither the run's seed nor any other run's."""
+    return int(np.random.SeedSequence([int(seed), DESIGN_SEED_STREAM]).generate_state(1)[0])
+
+
+def design_sea_record(scenario, model):
+    """(t, u, ud, field) of the scenario's *design* sea: what the state estimator fits its sea
+    model to. A regular sea and the impact inputs are deterministic (the record is the
+    scenario's own); a random sea is the same spectrum with :func:`design_seed` of its seed,
+    over at least DESIGN_RECORD_MIN s (the plant's realisation stays unknown to the filter).
+    """
+    spec = scenario.sea
+    if spec.get('type') in ('regular', 'impact'):
+        return sea_record(scenario, model)
+    seed = spec.get('seed', scenario.seed)
+    design = dataclasses.replace(scenario, sea={**spec, 'seed': design_seed(seed)},
+                                 duration=max(scenario.duration, DESIGN_RECORD_MIN))
+    return sea_record(design, model)
+
+
 def startup_ramp(t, ramp_time):
     """Half-cosine start-up ramp so the plant starts from rest without a jump."""
     if ramp_time <= 0:

@@ -16,16 +16,17 @@ model (a second-order resonator at the sea's frequency ``w0``, damping ratio ``z
 
 State ``x = [q, q', xi, d, eta, eta', e, e' (n each), b_acc (n_a), b_gyro (n_g), T_acc,
 T_gyro]``
-(``T``: the IMUs' scale-factor and misalignment terms, below). ``w0`` and ``zeta`` are fitted
-to the scenario's sea record (:func:`sea_model_from_record`: the peak and half-power band of
-its force spectrum; a regular sea gets zeta ~0.03, a JONSWAP sea ~0.2). ``d`` is the
+(``T``: the IMUs' scale-factor and misalignment terms, below). ``w0`` is the peak of the
+force spectrum of the scenario's design sea (:func:`sea_model_from_record`; the sea state, not
+the plant's realisation: ``scenario.design_sea_record``). ``d`` is the
 first-order (wave-frequency) force, stationary std ``sigma_d`` (``s_eta`` is set from the
 Lyapunov solution of the resonator so that it is); the transfer ``d/eta = s / (s^2 + 2 zeta
 w0 s + w0^2)`` has no DC gain, and the coloured ``eta`` makes ``d`` smooth over a step, as a
 sea force is (white noise into the resonator makes each step's force change ~10x what the
 accelerometers then see, and the innovations meaningless; first-order colour still put the
-one-step noise at 61 R on a planing hull's accelerometer). The corner ``wc`` is fitted to the
-record by maximum likelihood at the filter step (:func:`colour_ratio_fit`). ``e`` is Fossen's
+one-step noise at 61 R on a planing hull's accelerometer). The corner ``wc`` and ``zeta`` are
+fitted to the record by maximum likelihood at the filter step (:func:`sea_force_fit`: a
+regular sea gets zeta at the fit's floor, a JONSWAP sea ~0.04-0.07). ``e`` is Fossen's
 slowly varying (second-order, mean drift) force, here also what contacts lifting off rectify
 into a mean force: Gauss-Markov (Fossen 2011, sec. 8.2.5 and the bias model of sec. 11.3),
 second order with the first-order process's std ``sigma_e = DRIFT_FRACTION sigma_d`` and
@@ -148,6 +149,9 @@ DEFAULT_GYRO_MODEL_STD = 0.0      # rad/s
 #: (s) of the record's spectrum: 20 s resolve 0.05 rad/s, a zeta of ~0.02 at 1.5 rad/s.
 ZETA_MIN = 0.02
 ZETA_MAX = 1.0
+#: Least zeta of the maximum-likelihood fit (sea_force_fit): a line a regular sea's record
+#: cannot tell from a narrower one (200 s at 1.5 rad/s resolve ~0.003).
+ZETA_FIT_MIN = 0.003
 SPECTRUM_WINDOW = 20.0
 AXES = ('x', 'y', 'z')
 #: Order of the anti-alias filter's moment expansion in the IMU rows (antialias_moments).
@@ -994,8 +998,9 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     [ZETA_MIN, ZETA_MAX]: the lower bound is what the Welch window resolves.
 
     With ``step`` (the filter step, s) the colour corner ``wc = colour_ratio w0`` is fitted
-    too (:func:`colour_ratio_fit`): it sets how much the force changes over one step, what
-    the accelerometer innovations see. ``accel_noise_std`` (m/s^2) is the accelerometer's.
+    too, and ``zeta`` refitted with it (:func:`sea_force_fit`): they set how much the force
+    changes over one step, what the accelerometer innovations see. ``accel_noise_std``
+    (m/s^2) is the accelerometer's.
     ``nonlinear``: fit to :func:`linear_model_residual` instead (for a sea in which contacts
     lift off: the linear filter's ``d`` must carry what the linear model leaves out).
     """
@@ -1009,7 +1014,7 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     colour = DEFAULT_COLOUR_RATIO
     if step is not None:
         noise = DEFAULT_ACCEL_NOISE_STD if accel_noise_std is None else accel_noise_std
-        colour = colour_ratio_fit(force, dt, step, w0, zeta, noise * np.diag(model.M))
+        zeta, colour = sea_force_fit(force, dt, step, w0, zeta, noise * np.diag(model.M))
     return SeaModel(sigma, w0, zeta, bandwidth, colour)
 
 
@@ -1024,17 +1029,22 @@ def accel_noise_std(imu, dt):
     return float(math.sqrt(cov[2, 2]))
 
 
-def colour_ratio_fit(force, dt, step, w0, zeta, force_noise_std):
-    """Colour corner ratio ``wc / w0`` of the wave-force model by maximum likelihood on the
-    record (the prediction-error method; Ljung, *System Identification*, 1999, ch. 7).
+def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
+    """``(zeta, wc / w0)`` of the wave-force model by maximum likelihood on the record (the
+    prediction-error method; Ljung, *System Identification*, 1999, ch. 7).
 
     Each dof's force, sampled at the filter step and read with the noise ``force_noise_std``
     (an accelerometer's noise times the dof's inertia), is run through the steady-state
     Kalman predictor of the model ``[xi, d, eta, eta']`` (stationary std of that dof's
     force); the summed Gaussian log-likelihood of the innovations is maximised over
-    ``log(wc / w0)`` in [0, log COLOUR_RATIO_MAX], with ``wc`` at most ``1 / step``. A record
-    smooth over a step (a regular sea) gets a low corner, a rough one (a wind sea's tail seen
-    through the contact damping) a high one.
+    ``log(wc / w0)`` in [0, log COLOUR_RATIO_MAX], with ``wc`` at most ``1 / step``, and, with
+    ``fit_damping``, jointly over ``log zeta`` in [ZETA_FIT_MIN, ZETA_MAX] from the spectral
+    ``zeta``. The corner sets how rough the force is over a step (a regular sea gets a low
+    one, a wind sea's tail seen through the contact damping a high one); ``zeta`` how much new
+    force each step brings: the half-power band of a Welch spectrum resolves neither a regular
+    sea's line (ZETA_MIN) nor a wind sea's predictability at the filter step (the rescue
+    JONSWAP at Hs 0.15 m: spectral 0.17, fitted 0.04; the regular Fridsma sea: 0.03 and
+    the floor), and the innovations are what the filter lives on.
     """
     from scipy import optimize, signal
     k = max(1, int(round(step / dt)))
@@ -1046,14 +1056,14 @@ def colour_ratio_fit(force, dt, step, w0, zeta, force_noise_std):
     T = k * dt
     H = np.array([[0.0, 1.0, 0.0, 0.0]])
 
-    def cost(log_ratio):
+    def cost(log_ratio, z):
         wc = math.exp(log_ratio) * w0
-        A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+        A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * z * w0, 1.0, 0.0],
                       [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
         G = np.zeros((4, 4))
         G[3, 3] = math.sqrt(4.0 * wc ** 3)
         F, Q_unit = van_loan_discretization(A, G, T)
-        unit = math.sqrt(wave_force_covariance(w0, zeta, wc)[1, 1])
+        unit = math.sqrt(wave_force_covariance(w0, z, wc)[1, 1])
         total = 0.0
         for j in range(record.shape[1]):
             Q = Q_unit * (sigma[j] / unit) ** 2
@@ -1074,10 +1084,21 @@ def colour_ratio_fit(force, dt, step, w0, zeta, force_noise_std):
     # The corner must be resolved by the step (wc T <= 1), or the colouring is white noise.
     high = math.log(max(1.0, min(COLOUR_RATIO_MAX, 1.0 / (w0 * T))))
     if high <= 0.0:
-        return 1.0
-    fit = optimize.minimize_scalar(cost, bounds=(0.0, high),
-                                   method='bounded', options={'xatol': 0.02})
-    return float(math.exp(fit.x))
+        return zeta, 1.0
+    corner = optimize.minimize_scalar(lambda r: cost(r, zeta), bounds=(0.0, high),
+                                      method='bounded', options={'xatol': 0.02})
+    if not fit_damping:
+        return zeta, float(math.exp(corner.x))
+    # Both at once from there (the two trade: a broader resonator with a smoother drive).
+    bounds = [(0.0, high), (math.log(ZETA_FIT_MIN), math.log(ZETA_MAX))]
+    start = [corner.x, float(np.clip(math.log(zeta), *bounds[1]))]
+    joint = optimize.minimize(lambda p: cost(p[0], math.exp(p[1])), start,
+                              method='Nelder-Mead', bounds=bounds,
+                              options={'xatol': 0.01, 'fatol': 1e-3 * abs(corner.fun) + 1e-9,
+                                       'initial_simplex': [start, [start[0] + 0.3, start[1]],
+                                                           [start[0], start[1] - 0.3]]})
+    best = joint.x if joint.fun < corner.fun else start
+    return float(math.exp(best[1])), float(math.exp(best[0]))
 
 
 def potentiometer(stroke, noise_std, stroke_range, rng):

@@ -81,7 +81,7 @@ from sealab_ros.core import state_ukf
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
-from sealab_ros.core.scenario import estimator_settings, sea_record
+from sealab_ros.core.scenario import design_sea_record, estimator_settings
 from sealab_ros.nodes import topics
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParameterError,
                                      ParamSpec, reject_nonfinite, RELIABLE_QOS, run_node,
@@ -179,7 +179,8 @@ class StateEstimator(Node):
                        f'anchor_std {p["anchor_std"]:g} m')
         else:
             mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
-            _, u, ud, _ = sea_record(scenario, model)
+            # The sea state, not the plant's realisation of it (scenario.design_sea_record).
+            _, u, ud, _ = design_sea_record(scenario, model)
             self.filter, _, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
                 kind='ukf' if self.kind == 'ukf' else 'kf', mounts=mounts,
