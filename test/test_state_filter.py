@@ -333,7 +333,7 @@ def test_sea_force_fit_recovers_a_known_resonator():
 def test_design_sea_is_the_sea_state_not_the_plants_realisation():
     """The estimator's design sea: a random sea's spectrum from an independent seed (neither
     the run's seed nor another run's), at least DESIGN_RECORD_MIN long; a regular sea is its
-    own."""
+    own, continued."""
     from sealab_ros.core import scenario as scenario_mod
     sc = dataclasses.replace(load_scenario('default'), duration=30.0)
     model = sc.model()
@@ -351,8 +351,9 @@ def test_design_sea_is_the_sea_state_not_the_plants_realisation():
     np.testing.assert_array_equal(again, u_design)          # seeded: reproducible
     regular = dataclasses.replace(load_scenario('fridsma_regular_head'), duration=5.0)
     model = regular.model()
-    np.testing.assert_array_equal(design_sea_record(regular, model)[1],
-                                  sea_record(regular, model)[1])
+    own = sea_record(regular, model)[1]
+    np.testing.assert_allclose(design_sea_record(regular, model)[1][:len(own)], own,
+                               rtol=0, atol=1e-12)
 
 
 def test_sensor_error_states_are_the_imu_model_terms():

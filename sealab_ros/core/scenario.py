@@ -292,16 +292,16 @@ def design_seed(seed):
 
 
 def design_sea_record(scenario, model):
-    """(t, u, ud, field) of the scenario's *design* sea: what the state estimator fits its sea
-    model to. A regular sea and the impact inputs are deterministic (the record is the
-    scenario's own); a random sea is the same spectrum with :func:`design_seed` of its seed,
-    over at least DESIGN_RECORD_MIN s (the plant's realisation stays unknown to the filter).
+    """(t, u, ud, field) of the scenario's *design* sea, what the state estimator fits its sea
+    model to: the scenario's sea over at least DESIGN_RECORD_MIN s, a random sea drawn with
+    :func:`design_seed` of its seed (the same spectrum; the plant's realisation stays unknown
+    to the filter). A regular sea and the impact inputs are deterministic: their design record
+    is the scenario's own, continued.
     """
-    spec = scenario.sea
-    if spec.get('type') in ('regular', 'impact'):
-        return sea_record(scenario, model)
-    seed = spec.get('seed', scenario.seed)
-    design = dataclasses.replace(scenario, sea={**spec, 'seed': design_seed(seed)},
+    spec = dict(scenario.sea)
+    if spec.get('type') not in ('regular', 'impact'):
+        spec['seed'] = design_seed(spec.get('seed', scenario.seed))
+    design = dataclasses.replace(scenario, sea=spec,
                                  duration=max(scenario.duration, DESIGN_RECORD_MIN))
     return sea_record(design, model)
 
