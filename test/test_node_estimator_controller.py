@@ -25,6 +25,7 @@ from ros_test_utils import next_domain_id, PYTHON, ros_env, RunningProcess, wait
 from sealab_ros.core import heave_filter as hf_mod
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
+from sealab_ros.core.scenario import scenario_path
 
 G = 9.80665
 T = 0.005                   # control period of the default scenario (s)
@@ -757,10 +758,38 @@ def test_damper_controller_truth_source_uses_each_attachment_point(tmp_path, mon
         proc.cleanup()
 
 
+def test_damper_controller_knows_which_suspensions_the_cabin_carries():
+    """Lever arms from the cabin cg where the cabin carries a suspension's upper end; on the
+    articulated front arch it does not, and only a law that reads no cabin signal can run."""
+    from sealab_ros.core.damper_laws import make_law
+    from sealab_ros.core.model import build_model
+    from sealab_ros.nodes import damper_controller as dc
+    plain = build_model('rescue_catamaran')
+    assert dc.off_cabin_suspensions(plain) == {}
+    np.testing.assert_allclose(np.abs(dc.lever_arms(plain)[:, 1]), 0.815)
+    arch = build_model('rescue_catamaran:articulated')
+    assert dc.off_cabin_suspensions(arch) == {'suspension_left': 'front_arch',
+                                              'suspension_right': 'front_arch'}
+    state = dc.probe_state(arch, cabin_signals=False)
+    passive = make_law({'law': 'passive', 'c': arch.sus_c.tolist()}, c_min=arch.sus_c_min,
+                       c_max=arch.sus_c_max)
+    np.testing.assert_allclose(passive.command(state), arch.sus_c)
+    skyhook = make_law({'law': 'skyhook_on_off'}, c_min=arch.sus_c_min, c_max=arch.sus_c_max)
+    with pytest.raises(InputError, match='sprung_velocity'):
+        skyhook.command(state)
+
+
 @pytest.mark.ros
 def test_bad_parameters_exit_2_with_one_clear_line(tmp_path):
     env = ros_env(next_domain_id(), log_dir=tmp_path)
+    # The articulated front arch carries the suspensions' upper ends: the cabin odometry does
+    # not give their velocity, so a law that reads it is refused (passive still runs).
+    articulated = tmp_path / 'articulated.yaml'
+    articulated.write_text(open(scenario_path('default')).read().replace(
+        'vessel: rescue_catamaran', 'vessel: rescue_catamaran:articulated'))
     cases = [
+        ('damper_controller', {'scenario': str(articulated), 'law': 'skyhook_on_off'},
+         ['needs sprung_velocity', 'suspension_left on front_arch', 'not carried by the cabin']),
         ('damper_controller', {'scenario': 'default', 'law': 'bogus'},
          ["parameter law = 'bogus'", 'must be one of', 'skyhook_on_off']),
         ('damper_controller', {'scenario': 'default', 'law': 'skyhook_continuous'},

@@ -26,6 +26,9 @@ Inputs (RELIABLE), by ``source``:
   and pitch rates ``p``, ``q`` from ``twist.angular``, lever arm ``(dx, dy)`` from the cabin
   cg), ``unsprung_velocity = sprung_velocity - stroke_rate``.
 
+Both sources need the cabin to carry each suspension's upper end for these signals; where it
+does not (an articulated front arch) a law that reads them is refused at start (exit 2).
+
 ``sprung_acceleration`` is the finite difference of ``sprung_velocity`` between consecutive
 answered stamps (0 for the first one, and after a gap of more than MAX_DIFFERENCE_PERIODS).
 
@@ -107,7 +110,8 @@ def law_spec(law, law_params, model, source='law_params'):
 
 
 def lever_arms(model):
-    """(dx, dy) of each suspension's upper end from the cabin cg (0 if not on the cabin)."""
+    """(dx, dy) of each suspension's upper end from the cabin cg (0 if not on the cabin: then
+    only a law that reads no cabin signal starts, see off_cabin_suspensions)."""
     cabin = model.spec.body(model.spec.cabin)
     arms = np.zeros((model.n_suspensions, 2))
     for i, element in enumerate(model.spec.elements_of('suspension')):
@@ -117,12 +121,30 @@ def lever_arms(model):
     return arms
 
 
-def probe_state(model):
-    """A DamperState with zeros in every signal both sources provide (for a start-up check)."""
+#: DamperState signals this node derives from the cabin's odometry (with lever arms).
+CABIN_SIGNALS = ('sprung_velocity', 'unsprung_velocity', 'sprung_acceleration')
+
+
+def off_cabin_suspensions(model):
+    """{suspension: body} of the suspensions whose upper end is not carried by the cabin (the
+    rescue catamaran's articulated front arch): the cabin's odometry does not give their
+    upper ends' velocity."""
+    cabin = model.spec.body(model.spec.cabin).name
+    off = {}
+    for element in model.spec.elements_of('suspension'):
+        point = model.spec.points.get(element.params['upper'])
+        if point is not None and model.carrier.get(point.body) != cabin:
+            off[element.name] = point.body
+    return off
+
+
+def probe_state(model, cabin_signals=True):
+    """A DamperState with zeros in every signal both sources provide (for a start-up check);
+    without ``cabin_signals`` only the strokes and stroke rates."""
     n = model.n_suspensions
     zeros = np.zeros(n)
-    return DamperState(stroke=zeros, stroke_rate=zeros, sprung_velocity=zeros,
-                       unsprung_velocity=zeros, sprung_acceleration=zeros)
+    derived = dict.fromkeys(CABIN_SIGNALS, zeros if cabin_signals else None)
+    return DamperState(stroke=zeros, stroke_rate=zeros, **derived)
 
 
 class DamperController(Node):
@@ -161,9 +183,18 @@ class DamperController(Node):
         spec = law_spec(law, p['law_params'], model, source=f'node {name}: law_params')
         self.law = make_law(spec, c_min=model.sus_c_min, c_max=model.sus_c_max,
                             source=f'node {name}: law {law}')
+        off_cabin = off_cabin_suspensions(model)
         try:
-            self.law.command(probe_state(model))
+            self.law.command(probe_state(model, cabin_signals=not off_cabin))
         except InputError as error:
+            if off_cabin and error.field in CABIN_SIGNALS:
+                where = ', '.join(f'{s} on {b}' for s, b in off_cabin.items())
+                raise ParameterError(
+                    name, 'law', law,
+                    f'needs {error.field}, which this node takes from the cabin '
+                    f'{model.spec.cabin}\'s odometry, but the upper ends of {where} are not '
+                    f'carried by the cabin; run the passive law here, or this law closed loop '
+                    f'in the core (core/closed_loop.py)') from None
             raise ParameterError(name, 'law', law,
                                  f'needs {error.field}, which source {p["source"]!r} does not '
                                  f'provide (it gives stroke, stroke rate, sprung and unsprung '
