@@ -7,8 +7,9 @@ Cases (the issue's): the rescue catamaran in its default JONSWAP bow sea (Hs 0.4
 regular head waves at Fr 1.2 (H/b 0.222, lambda/L 4). For each: rigid (the vessel's rigid
 variant), passive (the paper's settings: 221 and 294 N s/m; 9 N s/m for the Fridsma cabin; the
 damper's softest setting for reference) and every semi-active law, closed loop through
-``simulate(controller=...)`` (core/closed_loop.py: 15 Hz damper bandwidth), from the true
-state and from the state filter on emulated sensors (mems_16g IMUs, 1 mm potentiometers).
+``simulate(controller=...)`` (core/closed_loop.py: the vessel files' damper bandwidth, 15 Hz),
+from the true state and from the state filter on emulated sensors (mems_16g IMUs, 1 mm
+potentiometers).
 
 Gains: a small grid per law, searched on the true state (listed in GRID, all printed); the
 best setting of each law is then run from the estimate. 'Best passive' is the better of the

@@ -81,20 +81,28 @@ class SeaAndController:
     def on_imu(self, msg):
         # Answer every period (the imu truth is published once per period, stamped t_p).
         self.imu.append(msg)
+        period = topics.period_index(msg.header.stamp, int(round(
+            self.m * self.scenario.internal_dt * 1e9)))
+        effort = self.damping(period) if callable(self.damping) else self.damping
         self.commands.publish(topics.joint_state(msg.header.stamp, self.model.suspension_names,
-                                                 effort=self.damping))
+                                                 effort=effort))
 
 
 def test_plant_in_lockstep_equals_offline_core_run(tmp_path, monkeypatch):
+    """Bit for bit, with a switching command that the dampers reach through their lag."""
+    from sealab_ros.core.damper_laws import DamperActuator
     path = short_scenario(tmp_path)
     scenario = load_scenario(path)
     model = scenario.model()
+
+    def schedule(period):   # soft and hard in turn, 10 periods each
+        return np.where((period // 10) % 2 == 0, model.sus_c_min, model.sus_c_max)
     env = ros_env(next_domain_id())
     for key in env:
         if key.startswith(('ROS_', 'FASTDDS', 'RMW')):
             monkeypatch.setenv(key, env[key])
     rclpy.init()
-    helper = SeaAndController(scenario, model.sus_c)
+    helper = SeaAndController(scenario, schedule)
     executor = SingleThreadedExecutor()
     executor.add_node(helper.node)
     spinning = threading.Thread(target=executor.spin, daemon=True)
@@ -115,15 +123,26 @@ def test_plant_in_lockstep_equals_offline_core_run(tmp_path, monkeypatch):
     periods = scenario.control_periods
     assert len(helper.imu) == periods
     assert len(helper.odom) == periods // 2
-    # Offline: the same core, the same blocks, the same held command per period.
-    result = simulate(model, helper.t, helper.u, helper.ud, dt=scenario.internal_dt,
-                      controller=lambda t, x, s: model.sus_c, control_every=scenario.control_every)
-    kin = model.point_kinematics('platform', model.spec.body('platform').cg)
-    offline_z = result.q @ kin.vertical_q
+    # Offline: the same core, the same blocks, the same command per period through the same
+    # damper lag (the vessel file's damper_bandwidth_hz).
+    period_s = scenario.control_every * scenario.internal_dt
+
+    def offline(lag):
+        actuator = DamperActuator(bandwidth_hz=model.sus_bandwidth_hz, c_min=model.sus_c_min,
+                                  c_max=model.sus_c_max, c0=model.sus_c.copy())
+
+        def controller(t, x, s):
+            command = schedule(int(round(t / period_s)))
+            return actuator.update(command, period_s) if lag else command
+        result = simulate(model, helper.t, helper.u, helper.ud, dt=scenario.internal_dt,
+                          controller=controller, control_every=scenario.control_every)
+        kin = model.point_kinematics('platform', model.spec.body('platform').cg)
+        return result.q @ kin.vertical_q
     idx = [int(round(topics.stamp_ns(m.header.stamp) / (scenario.internal_dt * 1e9)))
            for m in helper.odom]
     node_z = np.array([m.pose.pose.position.z for m in helper.odom])
-    assert np.array_equal(node_z, offline_z[idx])
+    assert np.array_equal(node_z, offline(lag=True)[idx])
+    assert not np.allclose(node_z, offline(lag=False)[idx], rtol=0, atol=1e-9)
     assert np.std(node_z) > 1e-4
 
 

@@ -331,6 +331,21 @@ def test_other_bad_fields_refused(tmp_path):
         build_model('no_such_vessel')
 
 
+def test_damper_bandwidth_is_a_suspension_field(tmp_path):
+    """Each damper's first-order lag: the file's value, or the default; zero or negative is
+    refused with the field named."""
+    from sealab_ros.core.vessel_file import DEFAULT_DAMPER_BANDWIDTH_HZ
+    model = build_model('rescue_catamaran')
+    np.testing.assert_array_equal(model.sus_bandwidth_hz, DEFAULT_DAMPER_BANDWIDTH_HZ)
+    raw = raw_vessel('rescue_catamaran')
+    raw['elements'][0]['damper_bandwidth_hz'] = 5.0
+    np.testing.assert_array_equal(build_model(write(tmp_path, raw)).sus_bandwidth_hz,
+                                  [5.0, DEFAULT_DAMPER_BANDWIDTH_HZ])
+    for bad in (0.0, -3.0, 'fast'):
+        raw['elements'][0]['damper_bandwidth_hz'] = bad
+        refused(tmp_path, raw, 'elements.suspension_left.damper_bandwidth_hz', str(bad))
+
+
 def test_unsupported_body_refused(tmp_path):
     raw = copy.deepcopy(base_excited_oscillator())
     raw['elements'] = []

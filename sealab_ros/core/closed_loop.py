@@ -5,7 +5,8 @@ One control period at a time, as in the node graph: at each control stamp the co
 the state (truth) or steps the :class:`~sealab_ros.core.state_filter.StateFilter` on the
 IMU and potentiometer readings of that stamp (``SensorEmulator``, the graph's error models),
 the law commands, a first-order :class:`~sealab_ros.core.damper_laws.DamperActuator` (the
-damper's bandwidth) turns the command into the coefficient the plant gets over the next period
+damper's bandwidth: the vessel file's ``damper_bandwidth_hz``, as the plant node applies it)
+turns the command into the coefficient the plant gets over the next period
 (``simulate(..., controller=...)`` holds it over the block). The filter is told the applied
 coefficients (they change its process model). No rclpy here.
 
@@ -27,13 +28,15 @@ from sealab_ros.core.damper_laws import DamperActuator, DamperState, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.scenario import design_sea_record
+from sealab_ros.core.vessel_file import DEFAULT_DAMPER_BANDWIDTH_HZ
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core import state_ukf
 
 SOURCES = ('truth', 'estimate')
-#: Default damper bandwidth (Hz): a valve or MR damper of this size settles in ~10 ms.
-DEFAULT_BANDWIDTH_HZ = 15.0
+#: Damper bandwidth (Hz) of a suspension whose vessel file gives none (the vessel file's own
+#: default: a valve or MR damper of this size settles in ~10 ms).
+DEFAULT_BANDWIDTH_HZ = DEFAULT_DAMPER_BANDWIDTH_HZ
 
 
 def attachment_rows(model):
@@ -90,13 +93,15 @@ class Controller:
     """The simulate() controller callback: law + actuator, from truth or from the filter."""
 
     def __init__(self, model, law_spec, source, t, u, ud, control_every, internal_dt,
-                 scenario=None, bandwidth_hz=DEFAULT_BANDWIDTH_HZ, filter_args=None, seed=0):
+                 scenario=None, bandwidth_hz=None, filter_args=None, seed=0):
         if source not in SOURCES:
             raise InputError('closed_loop', 'source', source, f'must be one of {SOURCES}')
         self.model = model
         self.source = source
         self.law = make_law(law_spec, c_min=model.sus_c_min, c_max=model.sus_c_max,
                             source=f'closed loop law {law_spec.get("law")}')
+        # The vessel's dampers unless told otherwise.
+        bandwidth_hz = model.sus_bandwidth_hz if bandwidth_hz is None else bandwidth_hz
         self.actuator = DamperActuator(bandwidth_hz=bandwidth_hz, c_min=model.sus_c_min,
                                        c_max=model.sus_c_max, c0=model.sus_c.copy())
         self.u, self.ud = u, ud
@@ -199,7 +204,7 @@ def run_passive(model, t, u, ud, damping=None, since=0.0, output_every=10):
 
 
 def run_law(model, law_spec, source, t, u, ud, control_every, internal_dt, since=0.0,
-            scenario=None, bandwidth_hz=DEFAULT_BANDWIDTH_HZ, seed=0, output_every=10):
+            scenario=None, bandwidth_hz=None, seed=0, output_every=10):
     """Figures of a closed-loop run of a law from ``source`` ('truth' or 'estimate')."""
     controller = Controller(model, law_spec, source, t, u, ud, control_every, internal_dt,
                             scenario=scenario, bandwidth_hz=bandwidth_hz, seed=seed)

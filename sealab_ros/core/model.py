@@ -185,6 +185,7 @@ class VesselModel:
         self.sus_c = np.zeros(n_s)
         self.sus_c_min = np.zeros(n_s)
         self.sus_c_max = np.zeros(n_s)
+        self.sus_bandwidth_hz = np.zeros(n_s)    # the dampers' first-order lag (-3 dB, Hz)
         self.sus_lower_limit = np.full(n_s, -np.inf)
         self.sus_upper_limit = np.full(n_s, np.inf)
         self.sus_stop_k = np.zeros(n_s)
@@ -199,6 +200,7 @@ class VesselModel:
             self.sus_c[i] = p['damping']
             self.sus_c_min[i] = p['damping_min']
             self.sus_c_max[i] = p['damping_max']
+            self.sus_bandwidth_hz[i] = p['damper_bandwidth_hz']
             if p['stroke_limits']:
                 self.sus_lower_limit[i], self.sus_upper_limit[i] = p['stroke_limits']
                 self.sus_stop_k[i] = p['end_stop_stiffness']

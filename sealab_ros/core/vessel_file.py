@@ -13,7 +13,8 @@ A vessel is data, not code. A file lists
   planing-strip convention the Fridsma hull was fitted with).
 - ``elements``: force elements, each with a ``type`` and a unique ``name``:
   ``suspension`` (spring-damper between two points, stroke limits with an end stop, semi-active
-  damping between ``damping_min`` and ``damping_max``), ``water_contact`` (spring-damper between a
+  damping between ``damping_min`` and ``damping_max`` reached with a first-order lag of
+  ``damper_bandwidth_hz``), ``water_contact`` (spring-damper between a
   point and a sea probe that lifts off when the point leaves the water), ``hydrodynamics``
   (added mass, damping and restoring matrices over one body's dofs, with forward-speed terms) and
   ``foil`` (quasi-steady lift, F = A q' + B q of the SEALAB paper).
@@ -53,6 +54,9 @@ GRAVITY_DEFAULT = 9.80665
 WATER_DENSITY_DEFAULT = 1025.0
 AIR_DENSITY_DEFAULT = 1.225
 GROUND = 'ground'
+#: -3 dB bandwidth (Hz) of a semi-active damper whose file gives none: a valve or MR damper
+#: of this size settles in ~10 ms (tau = 1 / (2 pi f) = 10.6 ms).
+DEFAULT_DAMPER_BANDWIDTH_HZ = 15.0
 
 
 def config_dir():
@@ -283,7 +287,8 @@ def _set_dotted(raw, dotted, value, source):
     node[parts[-1]] = value
 
 
-_OPTIONAL_FIELDS = {'damping', 'damping_min', 'damping_max', 'stroke_limits', 'end_stop',
+_OPTIONAL_FIELDS = {'damping', 'damping_min', 'damping_max', 'damper_bandwidth_hz',
+                    'stroke_limits', 'end_stop',
                     'speed', 'lift_off', 'stiffness_per_speed_squared', 'damping_per_speed',
                     'inertia', 'driven', 'rate',       # rate: a probe's input-rate convention
                     # hydrodynamics from a BEM cache (sealab_ros.hydro), settable by variants
@@ -479,7 +484,8 @@ def _end(spec, key, source, where, points, probes, allow_ground=True):
 
 def _parse_suspension(spec, source, where, points, probes, bodies, speed):
     _check_keys(spec, {'type', 'name', 'upper', 'lower', 'stiffness', 'damping', 'damping_min',
-                       'damping_max', 'stroke_limits', 'end_stop', 'description'}, source, where)
+                       'damping_max', 'damper_bandwidth_hz', 'stroke_limits', 'end_stop',
+                       'description'}, source, where)
     upper = _end(spec, 'upper', source, where, points, probes)
     lower = _end(spec, 'lower', source, where, points, probes)
     if upper == lower:
@@ -495,6 +501,9 @@ def _parse_suspension(spec, source, where, points, probes, bodies, speed):
     if not c_min <= c <= c_max:
         raise InputError(source, f'{where}.damping', c,
                          f'must lie within [damping_min, damping_max] = [{c_min:g}, {c_max:g}]')
+    bandwidth = require_range(source, f'{where}.damper_bandwidth_hz',
+                              spec.get('damper_bandwidth_hz', DEFAULT_DAMPER_BANDWIDTH_HZ),
+                              low=0.0, low_inclusive=False, unit='Hz')
     limits = spec.get('stroke_limits')
     if limits is not None:
         if (not isinstance(limits, list) or len(limits) != 2
@@ -513,8 +522,8 @@ def _parse_suspension(spec, source, where, points, probes, bodies, speed):
         raise InputError(source, f'{where}.end_stop.stiffness', stop.get('stiffness'),
                          'must be a number > 0 (N/m) when stroke_limits are given')
     return dict(upper=upper, lower=lower, stiffness=k, damping=c, damping_min=c_min,
-                damping_max=c_max, stroke_limits=limits, end_stop_stiffness=stop_k,
-                end_stop_damping=stop_c)
+                damping_max=c_max, damper_bandwidth_hz=bandwidth, stroke_limits=limits,
+                end_stop_stiffness=stop_k, end_stop_damping=stop_c)
 
 
 def _parse_contact(spec, source, where, points, probes, bodies, speed):

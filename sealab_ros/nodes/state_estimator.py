@@ -12,10 +12,10 @@ Three filters (parameter ``filter``):
   scenario IMU ``imu/<mount>`` (sensor_msgs/Imu: ``linear_acceleration`` and
   ``angular_velocity``), ``sensors/stroke`` (every suspension's ``position``; a name missing or
   NaN is that stroke missing, a reading outside the potentiometer range is not fused) and
-  ``damper/command`` (the damping in force: the newest command is the damping of the filter's
-  process and measurement model from the next step on, in ``F``, ``Q`` and ``H``). The sea
-  model (``sea_force_std``, ``wave_frequency``) is the scenario's design sea: its spectrum
-  realised over the run (``disturbance_from_record``).
+  ``damper/command`` (the newest command through the dampers' lag, as the plant applies it, is
+  the damping of the filter's process and measurement model from the next step on, in ``F``,
+  ``Q`` and ``H``). The sea model is fitted to the scenario's design sea: its spectrum, drawn
+  from an independent seed (``scenario.design_sea_record``, ``sea_model_from_record``).
 * ``ukf``: :class:`sealab_ros.core.state_ukf.UnscentedStateFilter`
   (``filterpy.kalman.UnscentedKalmanFilter``): the same inputs and outputs, with the core
   model's nonlinear right-hand side (contacts that lift off, end stops, the commanded damping)
@@ -78,6 +78,7 @@ import numpy as np
 from sealab_ros.core import heave_filter
 from sealab_ros.core import state_filter
 from sealab_ros.core import state_ukf
+from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
@@ -194,6 +195,12 @@ class StateEstimator(Node):
                 self.diagnostics.set_value(key, p[key])
             self.diagnostics.set_value('mounts', ', '.join(mounts))
             self.diagnostics.set_value('wave_frequency', round(w0, 4))
+            # The dampers' lag, as the plant applies it: the filter's model gets the
+            # coefficient in force, not the command.
+            self.damper = DamperActuator(bandwidth_hz=model.sus_bandwidth_hz,
+                                         c_min=model.sus_c_min, c_max=model.sus_c_max,
+                                         c0=model.sus_c.copy())
+            self.commanded = model.sus_c.copy()
             self.create_subscription(JointState, topics.DAMPER_COMMAND, self.on_command,
                                      RELIABLE_QOS)
             summary = (f'state filter ({self.filter.dim_x} states): IMUs {", ".join(mounts)}, '
@@ -279,16 +286,18 @@ class StateEstimator(Node):
         self._add(msg.header.stamp, 'stroke', value)
 
     def on_command(self, msg):
-        """The damping the plant applies from now: in the state filter's model from its next
-        step on."""
+        """A damper command answers a period: the coefficient the plant applies over it is the
+        dampers' lag after one period under it (``DamperActuator``), in the state filter's
+        model from its next step on."""
         names = list(msg.name)
-        c = self.filter.damping.copy()
+        c = self.commanded.copy()
         for i, suspension in enumerate(self.model.suspension_names):
             if suspension in names and names.index(suspension) < len(msg.effort):
                 value = float(msg.effort[names.index(suspension)])
                 if math.isfinite(value):
                     c[i] = value
-        self.filter.set_damping(c)
+        self.commanded = c
+        self.filter.set_damping(self.damper.update(c, self.period))
 
     def _add(self, stamp, which, value):
         try:

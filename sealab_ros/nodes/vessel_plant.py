@@ -22,6 +22,11 @@ Time modes:
   period as a missed command and, on a loaded machine, never caught up.
 The plant ends the run (exit 0) after ``duration``; a diverging state ends it with exit 3.
 
+The dampers reach a command through their first-order lag (each suspension's
+``damper_bandwidth_hz`` in the vessel file, ``core.damper_laws.DamperActuator``), as the core's
+closed loop does: the coefficient of period p is the lag's state after one period under the
+command that period answers (or the one that holds).
+
 Driven dofs (a vessel variant with ``drive_bodies``, e.g. ``rescue_catamaran:driven_pontoons``)
 take their motion from ``plant/drive`` (JointState: name = dof such as ``pontoon_left.heave``,
 position m, velocity m/s, stamped at control-period starts): period p uses the samples at its
@@ -42,6 +47,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
+from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.measured_in import drive_block
 from sealab_ros.core.scenario import TIME_MODES, load_scenario
@@ -124,6 +130,11 @@ class VesselPlant(Node):
         self.publish_every = max(1, int(round(sc.output_every / self.m)))
         self.integrator = Integrator(self.model, self.dt)
         self.x = np.zeros(2 * self.model.n)
+        # The damper set-point (the last command, or passive) and the coefficient in force.
+        self.commanded = self.model.sus_c.copy()
+        self.actuator = DamperActuator(bandwidth_hz=self.model.sus_bandwidth_hz,
+                                       c_min=self.model.sus_c_min, c_max=self.model.sus_c_max,
+                                       c0=self.model.sus_c.copy())
         self.damping = self.model.sus_c.copy()
         self.rng = np.random.default_rng(sc.seed + 7_000_003)
         self.finished = Future()
@@ -382,7 +393,7 @@ class VesselPlant(Node):
             if self.mode == 'lockstep':
                 if self._wait(lambda: stamp_ns in self._commands, self.command_timeout):
                     with self._cond:
-                        self.damping = self._commands.pop(stamp_ns)
+                        self.commanded = self._commands.pop(stamp_ns)
                 else:
                     self.diag.increment('timeouts')
                 with self._cond:
@@ -394,10 +405,11 @@ class VesselPlant(Node):
                     if self._sent_wall.pop(stamp_ns - self.period_ns, None) is not None:
                         self.diag.increment('missed_commands')
                     if self._latest_command is not None:
-                        self.damping = self._latest_command
+                        self.commanded = self._latest_command
                     self._commands.clear()
                     command_wall = self._command_wall
                 self._check_command_stale(wall0 if command_wall is None else command_wall)
+            self.damping = self.actuator.update(self.commanded, self.period)
             states = self.integrator.step_block(self.x, u, ud, self.damping)
             self.x = states[-1]
             if not np.all(np.isfinite(self.x)) or np.abs(self.x).max() > DIVERGENCE_LIMIT:
@@ -443,7 +455,7 @@ class VesselPlant(Node):
                 self.diag.set_value('commands', 'ok')
                 self.get_logger().info('damper commands are back')
             return
-        self.damping = self.model.sus_c.copy()
+        self.commanded = self.model.sus_c.copy()
         if not self._commands_stale:
             self._commands_stale = True
             self.diag.set_value('commands', f'stale for {quiet:.2f} s: passive damping')
