@@ -35,17 +35,23 @@ def _simulate(args):
     print(f'[sealab] {scenario.name}: {model.name} for {scenario.duration:g} s at '
           f'{1 / scenario.internal_dt:g} Hz internal step', flush=True)
     t, u, ud, _ = sea_record(scenario, model)
-    damping = None
+    damping = controller = None
     law = scenario.control.get('law', 'passive')
     if law == 'passive' and 'c' in scenario.control:
         damping = np.broadcast_to(float(scenario.control['c']), (model.n_suspensions,))
     elif law != 'passive':
-        raise InputError(scenario.source, 'control.law', law,
-                         'offline simulate runs passive dampers; semi-active laws run in the '
-                         'node graph')
+        # As the graph runs it by default: the law from the state filter's estimate, through
+        # the dampers' lag (core/closed_loop.py).
+        from sealab_ros.core.closed_loop import Controller
+        print(f'[sealab] law {law} from the state estimate, closed loop in the core',
+              flush=True)
+        controller = Controller(model, dict(scenario.control), 'estimate', t, u, ud,
+                                scenario.control_every, scenario.internal_dt,
+                                scenario=scenario, seed=scenario.seed)
     every = int(round(1.0 / (scenario.output_rate * scenario.internal_dt)))
     result = simulate(model, t, u, ud, dt=scenario.internal_dt, damping=damping,
-                      output_every=every)
+                      controller=controller, output_every=every,
+                      **({'control_every': scenario.control_every} if controller else {}))
     summary = summarise(result, scenario)
     summary['real_time_factor'] = summary['simulated_s'] / max(summary['wall_s'], 1e-9)
     print(format_summary(summary, scenario))

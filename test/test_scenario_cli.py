@@ -67,6 +67,23 @@ def test_main_job_runs_and_writes_report(tmp_path, capsys):
     assert summary['vessel'] == 'rescue_catamaran'
 
 
+def test_simulate_runs_a_semi_active_law_from_the_estimate(tmp_path, capsys):
+    """A scenario with a semi-active law runs offline as the graph runs it (the law on the
+    state filter's estimate, through the dampers' lag): the skyhook cabin of fridsma_skyhook
+    against the passive one of fridsma_regular_head (bench_control: -36.6 % over 15 s)."""
+    rms = {}
+    for name in ('fridsma_regular_head', 'fridsma_skyhook'):
+        out = os.path.join(tmp_path, name)
+        assert main(['simulate', name, '--duration', '10', '--out', out]) == 0
+        with open(os.path.join(out, 'summary.json')) as handle:
+            rms[name] = json.load(handle)['rms_vertical_accel_g']
+    assert 'from the state estimate' in capsys.readouterr().out
+    cut = 1.0 - rms['fridsma_skyhook'] / rms['fridsma_regular_head']
+    print(f'\nskyhook from the estimate, 10 s: RMS cabin vertical acceleration '
+          f'{rms["fridsma_regular_head"]:.4f} -> {rms["fridsma_skyhook"]:.4f} g ({100 * cut:.1f} %)')
+    assert cut > 0.25
+
+
 def test_cli_reports_bad_input_without_traceback(tmp_path, capsys):
     path = write_scenario(tmp_path, sea={'hs': -1.0})
     assert main(['simulate', path]) == 2
