@@ -80,7 +80,8 @@ def test_simulate_runs_a_semi_active_law_from_the_estimate(tmp_path, capsys):
     assert 'from the state estimate' in capsys.readouterr().out
     cut = 1.0 - rms['fridsma_skyhook'] / rms['fridsma_regular_head']
     print(f'\nskyhook from the estimate, 10 s: RMS cabin vertical acceleration '
-          f'{rms["fridsma_regular_head"]:.4f} -> {rms["fridsma_skyhook"]:.4f} g ({100 * cut:.1f} %)')
+          f'{rms["fridsma_regular_head"]:.4f} -> {rms["fridsma_skyhook"]:.4f} g '
+          f'({100 * cut:.1f} %)')
     assert cut > 0.25
 
 
