@@ -189,3 +189,33 @@ def test_four_imus_at_1khz_are_all_recorded(tmp_path, env):
             stamps = bag.columns(topic)['stamp']
             assert len(stamps) == periods, topic
             assert np.allclose(np.diff(stamps), 1e-3), topic
+
+
+def test_semi_active_law_in_the_graph_matches_the_core_closed_loop(tmp_path, env):
+    """The whole control loop over DDS (IMUs, state estimator, skyhook controller, the plant's
+    damper lag) against the same law closed loop in the core (sealab simulate): the graph's
+    sprung velocity is the cabin odometry with lever arms, the core's the exact attachment
+    rows, so the two agree closely but not bit for bit. 8 s of fridsma_skyhook."""
+    import json
+    from sealab_ros.cli import main
+    with open(scenario_path('fridsma_skyhook')) as handle:
+        raw = yaml.safe_load(handle)
+    raw['duration'] = 8.0
+    path = os.path.join(tmp_path, 'skyhook.yaml')
+    with open(path, 'w') as handle:
+        yaml.safe_dump(raw, handle)
+    code, output = sealab_run(path, os.path.join(tmp_path, 'graph'), env)
+    assert code == 0, output[-4000:]
+    bag = os.path.join(tmp_path, 'graph', 'run.mcap')
+    efforts = np.asarray(open_bag(bag).columns('/damper/command')['effort'])
+    assert efforts.min() < 5.0 and efforts.max() > 55.0     # the law switches over its range
+    assert main(['simulate', path, '--out', os.path.join(tmp_path, 'core')]) == 0
+    with open(os.path.join(tmp_path, 'core', 'summary.json')) as handle:
+        core = json.load(handle)['rms_vertical_accel_g']
+    cols = truth(bag, '/plant/cabin/accel')
+    t, a = np.asarray(cols['stamp']), np.asarray(cols['accel.linear.z'])
+    keep = t >= raw['ramp_time']
+    graph = float(np.sqrt(np.mean((a[keep] - a[keep].mean()) ** 2))) / 9.80665
+    print(f'\nskyhook, 8 s: RMS cabin vertical acceleration graph {graph:.4f} g, core '
+          f'{core:.4f} g')
+    assert graph == pytest.approx(core, rel=0.05)
