@@ -28,15 +28,11 @@ from sealab_ros.core.damper_laws import DamperActuator, DamperState, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.scenario import design_sea_record
-from sealab_ros.core.vessel_file import DEFAULT_DAMPER_BANDWIDTH_HZ
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core import state_ukf
 
 SOURCES = ('truth', 'estimate')
-#: Damper bandwidth (Hz) of a suspension whose vessel file gives none (the vessel file's own
-#: default: a valve or MR damper of this size settles in ~10 ms).
-DEFAULT_BANDWIDTH_HZ = DEFAULT_DAMPER_BANDWIDTH_HZ
 
 
 def attachment_rows(model):
