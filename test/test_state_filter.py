@@ -149,20 +149,19 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'fridsma_cabin': 'NEES 27.2 above [21.4, 26.7] (26 independent samples, dim 24): the hull '
-                     'gyro bias is over-confident (e^2/P 6.2); with the scale factors EKF-'
-                     'estimated instead of considered it is 23.9, inside',
-    'sealab_three_wing': 'NEES 30.7 above [15.3, 25.4]: the skids leave the water; the linear '
+    'sealab_three_wing': 'NEES 31.1 above [14.8, 25.9]: the skids leave the water; the linear '
                          'filter cannot follow and the drift and sensor-error states absorb '
                          'the contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 7.39 below [7.88, 8.12] (4111 independent): the considered scale '
-                     'factors are one draw per run (cabin x y^2/S 0.62, hull x 1.34), and the '
-                     'hull z innovations are below S (0.77)',
-    'rescue_catamaran': 'NIS 6.52 below [6.89, 7.11] (4129 independent): platform y and z '
-                        'read y^2/S 0.77 and 0.76, the pontoons 1.00-1.05',
-    'sealab_three_wing': 'NIS 3.22 below [6.91, 7.09]: contacts lifting off (not linear); '
+    'fridsma_cabin': 'NIS 7.51 below [7.90, 8.10] (6251 independent): the hull z and cabin z '
+                     'innovations are below S (y^2/S 0.77 and 0.87; 0.75 and 0.88 with no '
+                     'scale-factor error at all, so the one-step prediction, not the IMU '
+                     'constants), the rest 0.91-1.08',
+    'rescue_catamaran': 'NIS 6.74 below [6.89, 7.11] (4312 independent): platform z reads '
+                        'y^2/S 0.75 (0.75 with no scale-factor error), the platform gyro 0.91, '
+                        'platform y 0.99 and the pontoons 1.00-1.05',
+    'sealab_three_wing': 'NIS 3.61 below [6.91, 7.09]: contacts lifting off (not linear); '
                          'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
                          'the spectral one)',
 }
@@ -372,6 +371,37 @@ def test_sensor_error_states_are_the_imu_model_terms():
     expected = read.copy()
     np.add.at(expected, filt._term_row, truth * read[filt._term_source])
     np.testing.assert_allclose((H @ x - offset)[:len(read)], expected, rtol=1e-12, atol=1e-15)
+
+
+def test_misalignments_are_estimated_and_scale_factors_considered():
+    """By default the cross-axis terms are EKF states and converge to the IMU's own draw; the
+    scale factors are consider states (never corrected, their prior carried)."""
+    model, result, out = consistency_run('rescue_catamaran')
+    filt = out.filter
+    terms = filt.accel_sensor_terms + filt.gyro_sensor_terms
+    cols = filt._term_col
+    considered = set(filt.considered_states.tolist())
+    assert considered == {c for c, (_, a, j) in zip(cols, terms) if a == j}
+    truth = out.truth[-1, -len(cols):]
+    estimate = out.x[-1, cols]
+    std = np.sqrt(np.diag(filt.kf.P)[cols])
+    prior = np.concatenate([filt.accel_term_std, filt.gyro_term_std])
+    for k, (mount, a, j) in enumerate(terms):
+        label = f'{mount} T[{a},{j}]: truth {truth[k]:+.4f}, estimate {estimate[k]:+.4f}'
+        if a == j:
+            assert estimate[k] == 0.0, label
+            assert std[k] == pytest.approx(prior[k], rel=1e-6), label
+        else:
+            print(f'\n{label} (std {std[k]:.4f} of prior {prior[k]:.4f})')
+            assert std[k] < 0.2 * prior[k], label
+            assert abs(estimate[k] - truth[k]) < 3.0 * std[k] + 1e-4, label
+    for mode, expected in (('consider', set(cols.tolist())), ('estimate', set())):
+        other = sf.StateFilter(model, filt.dt, filt.sea_force_std, filt.wave_frequency,
+                               mounts=filt.mounts, sensor_error_update=mode)
+        assert set(other.considered_states.tolist()) == expected
+    with pytest.raises(InputError, match='sensor_error_update'):
+        sf.StateFilter(model, filt.dt, filt.sea_force_std, filt.wave_frequency,
+                       sensor_error_update='sometimes')
 
 
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------

@@ -72,9 +72,14 @@ for the axes that see motion are states (random constants, prior std the preset'
 IMU reads ``T_az g`` as bias). The reading is bilinear in (T, x): each update linearises it at
 the prediction (an EKF step through ``filterpy``'s linear update, :meth:`linearised_measurement`)
 and adds the dropped second-order variance ``var(T) var(r x)`` to R
-(:meth:`bilinear_variance`). By default the T states are Schmidt *consider* states
-(:class:`ConsiderKalmanFilter`: carried in the covariance, never corrected): as EKF states
-their common scale ran away (Ljung 1979).
+(:meth:`bilinear_variance`). By default (``sensor_error_update='estimate_misalignment'``) the
+scale factors ``T[a, a]`` are Schmidt *consider* states (:class:`ConsiderKalmanFilter`: carried
+in the covariance, never corrected): as EKF states their common scale ran away (Ljung 1979),
+since a common gain on every reading trades against the unknown sea force's amplitude. The
+cross-axis terms ``T[a, j]`` are EKF states: the other axis's motion is known independently
+(a roll from the strokes, a heave from the other accelerometers), so they converge (rescue
+platform, 60 s: 1 % misalignments to 2 % of their value) and the innovations then see the
+run's own draw, not the prior's spread.
 
 Noise: ``R`` holds the IMU white noise over its noise bandwidth and the quantisation step
 ``LSB^2 / 12`` (``imu_model.imu_covariance``), plus ``accel_model_std`` / ``gyro_model_std``
@@ -122,9 +127,10 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
-#: How the scale-factor/misalignment states are fused: 'consider' (Schmidt: carried in the
-#: covariance, never corrected) or 'estimate' (EKF-corrected).
-SENSOR_ERROR_UPDATES = ('consider', 'estimate')
+#: How the scale-factor/misalignment states are fused: 'estimate_misalignment' (the cross-axis
+#: terms EKF-corrected, the scale factors considered), 'consider' (Schmidt: all carried in the
+#: covariance, never corrected) or 'estimate' (all EKF-corrected). See the module docstring.
+SENSOR_ERROR_UPDATES = ('estimate_misalignment', 'consider', 'estimate')
 #: Seconds of a sea record simulated for the nonlinear sea-model fit (linear_model_residual):
 #: the Welch window; a restarted estimator pays it again (0.7 s on the default scenario).
 RESIDUAL_WINDOW = 20.0
@@ -286,7 +292,7 @@ class StateFilter:
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
                  compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
                  sensor_error_states=True, disturbance_floor=DISTURBANCE_ACCEL_FLOOR,
-                 sensor_error_update='consider'):
+                 sensor_error_update='estimate_misalignment'):
         self.model = model
         n = model.n
         self.n = n
@@ -732,9 +738,7 @@ class StateFilter:
         if initial is not None and initial not in INITIAL_PRIORS:
             raise InputError(_SOURCE, 'initial', initial, f'must be one of {INITIAL_PRIORS}')
         chosen, self.initial = self.initial, initial or self.initial
-        kf = ConsiderKalmanFilter(self.dim_x, self.dim_z,
-                                  self._term_col if self.sensor_error_update == 'consider'
-                                  else ())
+        kf = ConsiderKalmanFilter(self.dim_x, self.dim_z, self.considered_states)
         F, Q, _ = self.transition(self.dt)
         kf.F, kf.Q = F.copy(), Q.copy()
         self._H, self._D = self._measurement()
@@ -748,6 +752,18 @@ class StateFilter:
         self.steps = 0
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
+
+    @property
+    def considered_states(self):
+        """Columns of the sensor-error terms the update never corrects (Schmidt consider
+        states), by ``sensor_error_update``: the scale factors (``T[a, a]``) for
+        'estimate_misalignment', every term for 'consider', none for 'estimate'."""
+        if self.sensor_error_update == 'estimate':
+            return np.zeros(0, int)
+        if self.sensor_error_update == 'consider':
+            return self._term_col.copy()
+        diagonal = [a == j for _, a, j in self.accel_sensor_terms + self.gyro_sensor_terms]
+        return self._term_col[np.asarray(diagonal, bool)]
 
     def set_damping(self, c):
         """Damper coefficients (N s/m, one per suspension) in force from now on."""
