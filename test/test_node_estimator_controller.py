@@ -470,6 +470,11 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     sensors = sf.SensorEmulator(model, 1 / T, mounts, 'mems_16g', seed=3)
     readings, strokes = sensors.read_record(result)
     command = [600.0, 40.0]
+    # The node models the dampers' lag: one command is one period of it from the nominal.
+    from sealab_ros.core.damper_laws import DamperActuator
+    applied = DamperActuator(bandwidth_hz=model.sus_bandwidth_hz, c_min=model.sus_c_min,
+                             c_max=model.sus_c_max, c0=model.sus_c.copy()).update(command, T)
+    assert np.all(np.abs(applied - command) > 10.0)
 
     def filt():
         # As the node builds it: the sea model fitted to the scenario's design sea.
@@ -477,7 +482,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
                                               kind='kf', mounts=mounts,
                                               imu=scenario.imu_preset,
                                               stroke_noise_std=scenario.stroke_noise_std)
-        f.set_damping(command)
+        f.set_damping(applied)
         return f
 
     # (stamp, name, value): a NaN pontoon IMU reading, a stroke message naming no suspension,

@@ -373,6 +373,54 @@ def test_sensor_error_states_are_the_imu_model_terms():
     np.testing.assert_allclose((H @ x - offset)[:len(read)], expected, rtol=1e-12, atol=1e-15)
 
 
+def test_the_model_takes_the_damping_on_its_grid_and_caches_its_matrices():
+    """A damping told is taken on a grid of DAMPING_LEVELS steps per damper through the
+    nominal value (nominal, c_min and c_max exact; at most half a step off elsewhere), the
+    matrices are those of the grid value, and the cache is bounded (least recently used out)."""
+    sc = load_scenario('default')
+    model = sc.model()
+    filt = sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0)
+    lo, hi, nominal = model.sus_c_min, model.sus_c_max, model.sus_c
+    step = (hi - lo) / sf.DAMPING_LEVELS
+    for c in (nominal, lo, hi):
+        np.testing.assert_array_equal(filt.on_damping_grid(c), c)
+    rng = np.random.default_rng(4)
+    c = rng.uniform(lo, hi, size=(500, model.n_suspensions))
+    grid = np.array([filt.on_damping_grid(ci) for ci in c])
+    assert np.all(np.abs(grid - c) <= 0.5 * step + 1e-9)
+    assert np.all((grid >= lo) & (grid <= hi))
+    levels = (grid - nominal) / step
+    on_grid = np.isclose(levels, np.round(levels)) | np.isclose(grid, lo) | np.isclose(grid, hi)
+    assert on_grid.all()
+    np.testing.assert_array_equal(filt.on_damping_grid(hi + 100.0), hi)   # clipped
+    # The model is the grid value: the same F, Q, H as told that value exactly.
+    told = 0.5 * (lo + hi) + 0.3 * step
+    filt.set_damping(told)
+    np.testing.assert_array_equal(filt.damping, told)
+    exact = sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, damping_levels=0)
+    exact.set_damping(filt.model_damping)
+    np.testing.assert_array_equal(exact.model_damping, filt.model_damping)
+    for ours, theirs in zip(filt.transition(0.005) + filt._measurement(),
+                            exact.transition(0.005) + exact._measurement()):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-15)
+    exact.set_damping(told)
+    np.testing.assert_array_equal(exact.model_damping, told)
+    # Bounded cache; a value seen again builds nothing.
+    builds = filt.matrix_builds
+    filt.set_damping(told + 0.1 * step)     # the same grid point
+    filt.transition(0.005)
+    filt._measurement()
+    assert filt.matrix_builds == builds
+    for ci in c[:sf.MATRIX_CACHE_SIZE + 40]:
+        filt.set_damping(ci)
+        filt.transition(0.005)
+    assert len(filt._transition_cache) <= sf.MATRIX_CACHE_SIZE
+    with pytest.raises(InputError, match='damping_levels'):
+        sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, damping_levels=2.5)
+    with pytest.raises(InputError, match='damping_levels'):
+        sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, damping_levels=-1)
+
+
 def test_misalignments_are_estimated_and_scale_factors_considered():
     """By default the cross-axis terms are EKF states and converge to the IMU's own draw; the
     scale factors are consider states (never corrected, their prior carried)."""

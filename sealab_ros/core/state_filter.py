@@ -35,7 +35,8 @@ force on a floating body gives a constant heave offset and no acceleration, so
 ``e`` is what bounds the absolute heave the filter may claim to know. The
 damping applied (:meth:`StateFilter.set_damping`, the coefficients commanded) is part of the
 model: ``C(c) = C + G^T diag(c - c_nom) G`` enters ``A`` (so ``F``, ``Q``) and the
-accelerometer rows of ``H``, rebuilt (and cached) for every damping the filter is told. It is
+accelerometer rows of ``H``, rebuilt (and cached) for every damping the filter is told, on a
+grid of DAMPING_LEVELS steps per damper (a continuous law tells a new value every step). It is
 not a "known input" ``Q_c = -G^T diag(c - c_nom) G q'`` evaluated at the estimate: that force is
 state feedback through the estimate, outside the gain's design (``K`` from the nominal-damping
 ``F``, ``H``), and the estimator loop ``(I - K H - K D K_c)(F + B K_c)`` it forms is unstable for
@@ -94,6 +95,7 @@ The filter is ``filterpy.kalman.KalmanFilter``. A missing reading zeroes its row
 gain: exactly the update without it) and the step is a prediction for that part; the
 covariance then grows as the process noise says. No rclpy here.
 """
+import collections
 import dataclasses
 import math
 import typing
@@ -173,9 +175,19 @@ ABSURD_DISPLACEMENT = 100.0
 #: The bound on a roll or pitch estimate and its std (rad): ~57 deg, far past the small angles
 #: of the model.
 ABSURD_ANGLE = 1.0
-#: Decimals of the damping (N s/m) that key the cached F, Q, H: a law's continuous command
-#: recomputes them (0.5 ms on 28 states) only when it changes by more than that.
+#: Decimals of the damping (N s/m) that key the cached F, Q, H.
 DAMPING_KEY_DECIMALS = 3
+#: The damping the model takes is the one told rounded to a grid of this many steps over each
+#: damper's [c_min, c_max], through its nominal value (which, c_min and c_max stay exact). A
+#: new damping rebuilds F, Q (van Loan) and H: 3-8 ms on 44-48 states, more than a 5 ms filter
+#: step, and a continuous law or the damper's lag tells a new value every step. On the grid a
+#: run visits a bounded set of values, which the cache keeps; the rounding is at most half a
+#: step (rescue catamaran: 4.4 N s/m of 40-600), a force the disturbance floor covers many
+#: times over (4.4 N s/m at 0.1 m/s against 0.5 m/s^2 of the platform's 43 kg).
+DAMPING_LEVELS = 64
+#: Matrices cached per model damping (F, Q, B and H, D: ~60 kB each); the least recently used
+#: goes first.
+MATRIX_CACHE_SIZE = 256
 
 
 def group_delay_s(imu):
@@ -283,7 +295,8 @@ class StateFilter:
     name, built at 1 / dt) whose error model sets R and the bias priors. ``sea_force_std``
     (n,) and ``wave_frequency`` (rad/s) set the disturbance model (see
     :func:`disturbance_from_record`). ``stroke_range`` (lo, hi) of the potentiometers (m, default
-    the model's stroke limits widened by 20 %, or unbounded).
+    the model's stroke limits widened by 20 %, or unbounded). ``damping_levels``: steps of the
+    damping grid per damper (:meth:`on_damping_grid`; 0: every damping told taken exactly).
     """
 
     def __init__(self, model, dt, sea_force_std, wave_frequency, mounts=None, imu='mems_16g',
@@ -292,7 +305,7 @@ class StateFilter:
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
                  compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
                  sensor_error_states=True, disturbance_floor=DISTURBANCE_ACCEL_FLOOR,
-                 sensor_error_update='estimate_misalignment'):
+                 sensor_error_update='estimate_misalignment', damping_levels=DAMPING_LEVELS):
         self.model = model
         n = model.n
         self.n = n
@@ -363,9 +376,19 @@ class StateFilter:
         self._motion_cache = None
         self._build_channels()
         self._c_nominal = model.sus_c.copy()
+        span = model.sus_c_max - model.sus_c_min
+        levels = require_range(_SOURCE, 'damping_levels', damping_levels, low=0.0)
+        if levels != int(levels):
+            raise InputError(_SOURCE, 'damping_levels', damping_levels,
+                             'must be a whole number of grid steps (0: every value exact)')
+        self.damping_levels = int(levels)
+        self._damping_step = np.where(np.isfinite(span) & (span > 0.0) & (levels > 0),
+                                      span / max(levels, 1), 0.0)
         self.damping = self._c_nominal.copy()
-        self._transition_cache = {}
-        self._measurement_cache = {}
+        self.model_damping = self._c_nominal.copy()
+        self._transition_cache = collections.OrderedDict()
+        self._measurement_cache = collections.OrderedDict()
+        self.matrix_builds = 0
         self.kf = None
         self.t = None
         self.steps = 0
@@ -499,7 +522,7 @@ class StateFilter:
     def continuous_matrices(self, c=None):
         """(A, G) of ``x' = A x + G w`` (w unit white noise) for damper coefficients c."""
         m, n = self.model, self.n
-        C = self.damping_matrix(self.damping if c is None else c)
+        C = self.damping_matrix(self.model_damping if c is None else c)
         w0, zeta = self.wave_frequency, self.wave_damping_ratio
         A = np.zeros((self.dim_x, self.dim_x))
         sq, sv, sxi, sd = self.slice_q, self.slice_v, self.slice_d_int, self.slice_d
@@ -533,7 +556,33 @@ class StateFilter:
         return A, G, C, sigma
 
     def _damping_key(self):
-        return tuple(np.round(self.damping, DAMPING_KEY_DECIMALS).tolist())
+        return tuple(np.round(self.model_damping, DAMPING_KEY_DECIMALS).tolist())
+
+    def _cached(self, cache, key, build):
+        """cache[key], built by build() if absent (least recently used dropped)."""
+        value = cache.get(key)
+        if value is None:
+            value = build()
+            self.matrix_builds += 1
+            cache[key] = value
+            if len(cache) > MATRIX_CACHE_SIZE:
+                cache.popitem(last=False)
+        else:
+            cache.move_to_end(key)
+        return value
+
+    def on_damping_grid(self, c):
+        """c (N s/m, clipped to [c_min, c_max]) rounded to the model's damping grid
+        (DAMPING_LEVELS steps through the nominal value; c_min and c_max exact)."""
+        m = self.model
+        c = np.clip(np.asarray(c, float), m.sus_c_min, m.sus_c_max)
+        step = self._damping_step
+        with np.errstate(invalid='ignore', divide='ignore'):
+            levels = np.where(step > 0.0, np.round((c - self._c_nominal) / step), 0.0)
+        grid = np.clip(self._c_nominal + levels * step, m.sus_c_min, m.sus_c_max)
+        grid = np.where(c - m.sus_c_min < 0.5 * step, m.sus_c_min, grid)
+        grid = np.where(m.sus_c_max - c < 0.5 * step, m.sus_c_max, grid)
+        return np.where(step > 0.0, grid, c)
 
     def transition(self, dt):
         """(F, Q, B) for a step of dt seconds at the damping in force (cached per dt, damping).
@@ -543,9 +592,7 @@ class StateFilter:
         hold) into the state, ``B = int_0^T expm(A s) ds [0; M^-1; 0]`` (``expm`` of the
         augmented matrix ``[[A, Bc], [0, 0]] T``).
         """
-        key = (round(float(dt), 12), self._damping_key())
-        cached = self._transition_cache.get(key)
-        if cached is None:
+        def build():
             A, G, _, _ = self.continuous_matrices()
             F, Q = van_loan_discretization(A, G, dt)
             Bc = np.zeros((self.dim_x, self.n))
@@ -554,11 +601,9 @@ class StateFilter:
             aug[:self.dim_x, :self.dim_x] = A
             aug[:self.dim_x, self.dim_x:] = Bc
             B = scipy.linalg.expm(aug * dt)[:self.dim_x, self.dim_x:]
-            cached = (F, 0.5 * (Q + Q.T), B)
-            if len(self._transition_cache) > 64:
-                self._transition_cache.clear()
-            self._transition_cache[key] = cached
-        return cached
+            return F, 0.5 * (Q + Q.T), B
+        return self._cached(self._transition_cache,
+                            (round(float(dt), 12), self._damping_key()), build)
 
     def measurement_matrix(self):
         """(H (dim_z x dim_x), D (dim_z x n)) at the damping in force, sensor-error terms at 0.
@@ -653,14 +698,8 @@ class StateFilter:
 
     def _measurement(self):
         """measurement_matrix() at the damping in force, cached per damping."""
-        key = self._damping_key()
-        cached = self._measurement_cache.get(key)
-        if cached is None:
-            cached = self.measurement_matrix()
-            if len(self._measurement_cache) > 64:
-                self._measurement_cache.clear()
-            self._measurement_cache[key] = cached
-        return cached
+        return self._cached(self._measurement_cache, self._damping_key(),
+                            self.measurement_matrix)
 
     def damping_force(self, x=None):
         """``Q_c = -G^T diag(c - c_nom) G q'`` at state x (default the estimate): the force of the
@@ -766,13 +805,15 @@ class StateFilter:
         return self._term_col[np.asarray(diagonal, bool)]
 
     def set_damping(self, c):
-        """Damper coefficients (N s/m, one per suspension) in force from now on."""
+        """Damper coefficients (N s/m, one per suspension) in force from now on (``damping``);
+        the model takes them on the damping grid (``model_damping``, :meth:`on_damping_grid`)."""
         c = np.asarray(c, float).reshape(-1)
         if c.shape != (self.n_strokes,) or not np.all(np.isfinite(c)):
             raise InputError(_SOURCE, 'damping', c.tolist(),
                              f'must be {self.n_strokes} finite values (N s/m) for '
                              f'{self.model.suspension_names}')
         self.damping = np.clip(c, self.model.sus_c_min, self.model.sus_c_max)
+        self.model_damping = self.on_damping_grid(self.damping)
 
     def measurement_vector(self, imu=None, strokes=None):
         """(z, used) from IMU readings {mount: (f (3,), w (3,)) or None} and strokes (n_s,)."""

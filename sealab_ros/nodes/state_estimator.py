@@ -12,11 +12,11 @@ Three filters (parameter ``filter``):
   scenario IMU ``imu/<mount>`` (sensor_msgs/Imu: ``linear_acceleration`` and
   ``angular_velocity``), ``sensors/stroke`` (every suspension's ``position``; a name missing or
   NaN is that stroke missing, a reading outside the potentiometer range is not fused) and
-  ``damper/command`` (the newest command is the damping of the filter's process and
-  measurement model from the next step on, in ``F``, ``Q`` and ``H``; the plant reaches it
-  through the dampers' lag). The sea model is fitted to the scenario's design sea: its
-  spectrum, drawn from an independent seed (``scenario.design_sea_record``,
-  ``sea_model_from_record``).
+  ``damper/command`` (the newest command through the dampers' lag, as the plant applies it,
+  is the damping of the filter's process and measurement model from the next step on, in
+  ``F``, ``Q`` and ``H``, on the filter's damping grid). The sea model is fitted to the
+  scenario's design sea: its spectrum, drawn from an independent seed
+  (``scenario.design_sea_record``, ``sea_model_from_record``).
 * ``ukf``: :class:`sealab_ros.core.state_ukf.UnscentedStateFilter`
   (``filterpy.kalman.UnscentedKalmanFilter``): the same inputs and outputs, with the core
   model's nonlinear right-hand side (contacts that lift off, end stops, the commanded damping)
@@ -79,6 +79,7 @@ import numpy as np
 from sealab_ros.core import heave_filter
 from sealab_ros.core import state_filter
 from sealab_ros.core import state_ukf
+from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
@@ -195,6 +196,11 @@ class StateEstimator(Node):
                 self.diagnostics.set_value(key, p[key])
             self.diagnostics.set_value('mounts', ', '.join(mounts))
             self.diagnostics.set_value('wave_frequency', round(w0, 4))
+            # The dampers' lag, as the plant applies it: the filter's model gets the
+            # coefficient in force, not the command.
+            self.damper = DamperActuator(bandwidth_hz=model.sus_bandwidth_hz,
+                                         c_min=model.sus_c_min, c_max=model.sus_c_max,
+                                         c0=model.sus_c.copy())
             self.commanded = model.sus_c.copy()
             self.create_subscription(JointState, topics.DAMPER_COMMAND, self.on_command,
                                      RELIABLE_QOS)
@@ -281,9 +287,12 @@ class StateEstimator(Node):
         self._add(msg.header.stamp, 'stroke', value)
 
     def on_command(self, msg):
-        """A damper command answers a period: in the state filter's model from its next step
-        on. The command, not the plant's lagged coefficient: a lagged value is new every step
-        and rebuilds F and Q (Van Loan) every period, which starved the real-time graph."""
+        """A damper command answers a period: the coefficient the plant applies over it is the
+        dampers' lag after one period under it (``DamperActuator``), in the state filter's
+        model from its next step on. A lagged value is new every period; the filter takes it
+        on its damping grid (``StateFilter.on_damping_grid``), whose matrices it caches: exact
+        per value, F and Q (van Loan) were rebuilt every period, which starved the real-time
+        graph (the estimator's reports 1 s late after a kill)."""
         names = list(msg.name)
         c = self.commanded.copy()
         for i, suspension in enumerate(self.model.suspension_names):
@@ -292,7 +301,8 @@ class StateEstimator(Node):
                 if math.isfinite(value):
                     c[i] = value
         self.commanded = c
-        self.filter.set_damping(c)
+        self.filter.set_damping(self.damper.update(c, self.period))
+        self.diagnostics.set_value('matrix_builds', self.filter.matrix_builds)
 
     def _add(self, stamp, which, value):
         try:
