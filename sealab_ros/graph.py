@@ -73,7 +73,9 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
             out += ['-p', f'{key}:={value}']
         return out
 
-    plant_params = {'time_mode': mode}
+    # The plant's start waits for exactly the IMU nodes this graph launches.
+    plant_params = {'time_mode': mode,
+                    'loop_imus': _yaml_list(scenario.imus or model.mount_names)}
     if duration and float(duration) > scenario.duration + 1e-9:
         # The wave generator's sea record is the scenario's length: beyond it the plant would
         # wait wave_timeout for every period.

@@ -60,7 +60,11 @@ class Peer:
     """An in-process rclpy node on its own context and domain, spun by a background thread.
 
     Keeps every /diagnostics status as (arrival, node, level, message, values), every damper
-    command as (arrival, stamp, effort) and every cabin truth message as (arrival, stamp).
+    command as (arrival, stamp, effort) and every cabin truth message as (arrival, stamp),
+    twice: from a reliable reader (``truth``) and from a best-effort one (``truth_live``).
+    A reliable reader delivers in order, so one datagram lost under load holds back every later
+    sample until the writer's next heartbeat (3 s in Fast DDS) brings its repair; whether the
+    plant integrates on through a kill is read from the best-effort stream, which does not wait.
     """
 
     def __init__(self, domain, monkeypatch):
@@ -70,7 +74,7 @@ class Peer:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
-        from sealab_ros.nodes.common import DIAGNOSTICS_QOS, RELIABLE_QOS
+        from sealab_ros.nodes.common import DIAGNOSTICS_QOS, RELIABLE_QOS, SENSOR_QOS
         for key, value in ros_env(domain).items():
             if key.startswith(('ROS_', 'FASTDDS_')):
                 monkeypatch.setenv(key, value)
@@ -87,13 +91,15 @@ class Peer:
         self.diag_executor = SingleThreadedExecutor(context=self.context)
         self.diag_executor.add_node(self.diag_node)
         self.lock = threading.Lock()
-        self.statuses, self.commands, self.truth = [], [], []
+        self.statuses, self.commands, self.truth, self.truth_live = [], [], [], []
         self.diag_node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
                                            DIAGNOSTICS_QOS)
         self.node.create_subscription(JointState, '/damper/command', self._on_command,
                                       RELIABLE_QOS)
-        self.node.create_subscription(Odometry, '/plant/platform/odom', self._on_truth,
-                                      RELIABLE_QOS)
+        self.node.create_subscription(Odometry, '/plant/platform/odom',
+                                      lambda m: self._on_truth(m, self.truth), RELIABLE_QOS)
+        self.node.create_subscription(Odometry, '/plant/platform/odom',
+                                      lambda m: self._on_truth(m, self.truth_live), SENSOR_QOS)
         self._running = True
         self.threads = [threading.Thread(target=self._spin, args=(e,), daemon=True)
                         for e in (self.executor, self.diag_executor)]
@@ -117,10 +123,10 @@ class Peer:
         with self.lock:
             self.commands.append((time.monotonic(), stamp, list(msg.effort)))
 
-    def _on_truth(self, msg):
+    def _on_truth(self, msg, into):
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         with self.lock:
-            self.truth.append((time.monotonic(), stamp))
+            into.append((time.monotonic(), stamp))
 
     def first_status(self, node, since, predicate, timeout):
         """The first status of ``node`` arriving after ``since`` that satisfies ``predicate``."""
@@ -156,9 +162,9 @@ class Peer:
         (t0, *_, v0), (t1, *_, v1) = reports[-2], reports[-1]
         return (int(v1[counter]) - int(v0[counter])) / (t1 - t0)
 
-    def truth_between(self, start, end):
+    def truth_between(self, start, end, live=True):
         with self.lock:
-            return [t for t in self.truth if start < t[0] <= end]
+            return [t for t in (self.truth_live if live else self.truth) if start < t[0] <= end]
 
     def close(self):
         self._running = False
@@ -198,14 +204,19 @@ def kill_and_time_report(peer, pid, node, predicate):
     return killed_at, status[0] - killed_at
 
 
-def assert_plant_integrates(peer, killed_at, window=1.0):
+def assert_plant_integrates(peer, killed_at, window=2.0):
     """Simulated time goes on after a kill: the plant does not wait for the dead node."""
     wait_for(lambda: time.monotonic() > killed_at + window, window + 1.0)
     stamps = [s for _, s in peer.truth_between(killed_at, killed_at + window)]
     advanced = stamps[-1] - stamps[0] if stamps else 0.0
-    print(f'simulated time advanced {advanced:.2f} s in the {window:g} s after the kill')
+    held = [s for _, s in peer.truth_between(killed_at, killed_at + window, live=False)]
+    print(f'simulated time advanced {advanced:.2f} s in the {window:g} s after the kill '
+          f'({len(stamps)} truth messages best effort, {len(held)} reliable)')
     # Real time; an overloaded machine (load 9 on 2 cores) slows the whole graph, not to this.
-    assert advanced >= 0.2 * window, advanced
+    assert advanced >= 0.2 * window, (
+        f'simulated time advanced {advanced:.2f} s in {window:g} s wall after the kill '
+        f'({len(stamps)} best-effort and {len(held)} reliable truth messages); the plant\'s '
+        f'last reports: {peer.recent("vessel_plant", 3)}')
     assert np.all(np.diff(stamps) > 0)
 
 

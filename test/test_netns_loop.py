@@ -54,10 +54,9 @@ LISTEN_TIMEOUT = 20.0       # s for the listener to hear its messages
 SILENCE = 4.0               # s of no data that count as "nothing crosses" (> 3 s, as above)
 WAVE_TIMEOUT = 15.0         # s for the first wave block (local discovery in A, see above)
 RUN_TIMEOUT = 40.0          # s for a plant run to end by itself
-#: The plant's bound on its wait for the loop before t = 0. This graph has no IMU nodes, so the
-#: plant always waits all of it for IMU readers (with 30 s, 34 s of the 40 s went to waiting
-#: and a loaded machine ran out); the controller across the namespaces matches within one 3 s
-#: announcement period.
+#: The plant's bound on its wait for the loop before t = 0. This graph has no IMU nodes
+#: (loop_imus ['']), so the wait ends when the controller across the namespaces matches,
+#: within one 3 s announcement period.
 LOOP_SUBSCRIBER_TIMEOUT = 10.0
 LOOP_COMMAND_TIMEOUT = 5.0  # s lockstep wait per period when the loop is closed
 CUT_COMMAND_TIMEOUT = 0.02  # s per period when the link is cut: every period times out
@@ -255,6 +254,7 @@ def run_loop(pair, tmp_path, discovery, *, command_timeout, cut_link=False):
             '-p', f'start_delay:={START_DELAY}', '-p', f'wave_timeout:={WAVE_TIMEOUT}',
             # With the link cut no controller ever matches: do not wait for one before t = 0.
             '-p', f'subscriber_timeout:={2.0 if cut_link else LOOP_SUBSCRIBER_TIMEOUT}',
+            '-p', "loop_imus:=['']",  # no IMU nodes here: the controller reads the truth
             '-p', 'use_sim_time:=false'])
         code = plant.wait(timeout=RUN_TIMEOUT)
         report = (f'plant:\n{plant.text()}\nwave_generator:\n{sea.text()}\n'

@@ -151,11 +151,16 @@ def test_params_files_load_and_bad_values_stop_the_node():
     good = RunningProcess(
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '--params-file',
          os.path.join(REPO_ROOT, 'config', 'params', 'vessel_plant.yaml'), '-p',
-         'duration:=0.05', '-p', 'wave_timeout:=0.01', '-p', 'command_timeout:=0.01'],
+         'duration:=0.05', '-p', 'wave_timeout:=0.01', '-p', 'command_timeout:=0.01',
+         '-p', 'subscriber_timeout:=1.0'],   # alone: no loop to wait for
         env=env, cwd=REPO_ROOT)
     bad = RunningProcess(
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '--params-file',
          os.path.join(REPO_ROOT, 'config', 'params', 'bad_vessel_plant.yaml')],
+        env=env, cwd=REPO_ROOT)
+    unknown_mount = RunningProcess(
+        [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p',
+         'scenario:=default', '-p', "loop_imus:=['platform_imu', 'mast_imu']"],
         env=env, cwd=REPO_ROOT)
     try:
         assert good.wait(timeout=60.0) == 0, good.text()
@@ -163,6 +168,10 @@ def test_params_files_load_and_bad_values_stop_the_node():
         assert bad.wait(timeout=60.0) == 2, bad.text()
         err = bad.text('err')
         assert 'real_time_factor' in err and '-2.0' in err and 'Traceback' not in err
+        assert unknown_mount.wait(timeout=60.0) == 2, unknown_mount.text()
+        err = unknown_mount.text('err')
+        assert "parameter loop_imus = ['mast_imu']" in err and 'platform_imu' in err, err
+        assert 'Traceback' not in err
     finally:
-        good.cleanup()
-        bad.cleanup()
+        for process in (good, bad, unknown_mount):
+            process.cleanup()

@@ -7,3 +7,5 @@ vessel_plant:
     command_timeout: 2.0       # s (wall) a lockstep period waits for its damper command
     wave_timeout: 5.0          # s (wall) a period waits for its wave block
     duration: 0.0              # s; 0 = the scenario's
+    subscriber_timeout: 30.0   # s (wall) bound of the wait for the loop before t = 0
+    loop_imus: ['scenario']    # IMU mounts that must have a reader first ('scenario': its imus)

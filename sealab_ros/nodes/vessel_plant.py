@@ -48,6 +48,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 from sealab_ros.core.damper_laws import DamperActuator
+from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.measured_in import drive_block
 from sealab_ros.core.scenario import TIME_MODES, load_scenario
@@ -94,6 +95,9 @@ PARAMS = [
               'and recorded_topics before t = 0 (empty: any subscriber will do)'),
     ParamSpec('recorded_topics', [''], 'string_array',
               'topics of the other nodes that recorder_node must have subscribed to'),
+    ParamSpec('loop_imus', ['scenario'], 'string_array',
+              "lockstep/real: the IMU mounts whose truth must have a reader before t = 0; "
+              "['scenario']: the scenario's imus (every mount if it lists none), ['']: none"),
     ParamSpec('drive_timeout', 30.0, 'double',
               'lockstep wait for a plant/drive sample of a driven dof (wall s)', low=0.001,
               high=600.0, unit='s'),
@@ -178,6 +182,7 @@ class VesselPlant(Node):
         self.pub_stroke = self.create_publisher(JointState, topics.STROKE_SENSORS, RELIABLE_QOS)
         self.pub_imu = {m: self.create_publisher(Imu, topics.imu_truth(m), RELIABLE_QOS)
                         for m in self.model.mount_names}
+        self.loop_imus = self._loop_imus(p['loop_imus'])
         self.get_logger().info(
             f'{self.model.name}: {self.n_periods} periods of {self.period * 1e3:g} ms, '
             f'{self.m} internal steps each, mode {self.mode}')
@@ -330,9 +335,23 @@ class VesselPlant(Node):
             time.sleep(0.05)
             missing = uncovered()
 
+    def _loop_imus(self, names):
+        """The mounts of the loop_imus parameter, checked against the vessel's."""
+        if list(names) == ['scenario']:
+            return list(self.scenario.imus or self.model.mount_names)
+        names = [n for n in names if n]
+        unknown = [n for n in names if n not in self.pub_imu]
+        if unknown:
+            raise InputError(f'node {self.get_fully_qualified_name()}', 'parameter loop_imus',
+                             unknown,
+                             f'must be sensor mounts of {self.model.name}: '
+                             f"{list(self.model.mount_names)}, ['scenario'] or ['']")
+        return names
+
     def _loop_matched(self):
-        """Lockstep: the sensors reach someone and a controller is there to answer."""
-        return (all(p.get_subscription_count() > 0 for p in self.pub_imu.values())
+        """Lockstep/real: the graph's IMUs read the sensors and a controller is there to
+        answer (a graph without IMU nodes passes loop_imus [''], or this waits its timeout)."""
+        return (all(self.pub_imu[m].get_subscription_count() > 0 for m in self.loop_imus)
                 and self.count_publishers(self.resolve_topic_name(topics.DAMPER_COMMAND)) > 0
                 and self._command_sub.get_publisher_count() > 0)
 
