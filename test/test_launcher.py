@@ -123,6 +123,29 @@ def test_crashed_node_is_reported_and_ends_run_with_its_code(tmp_path):
 
 
 @pytest.mark.ros
+def test_a_node_hung_in_its_stop_is_ended_by_its_watchdog_with_its_stacks(tmp_path):
+    from sealab_ros.nodes.common import STOP_WATCHDOG_TIMEOUT
+    run = start_launcher([('talker', fixture('talker.py'), ['-p', 'hang_on_stop:=true'], {})],
+                         ros_env(log_dir=tmp_path))
+    try:
+        assert run.wait_for_output('talker ready', READY_TIMEOUT), run.text()
+        stopped_at = time.monotonic()
+        run.signal(signal.SIGINT)
+        code = run.wait(STOP_TIMEOUT)
+        took = time.monotonic() - stopped_at
+        text = run.text()
+        assert code == 0, text
+        assert_all_gone(run)
+        assert 'talker hanging in destroy_node' in text
+        assert f'still running {STOP_WATCHDOG_TIMEOUT:g} s after SIGINT; its threads:' in text
+        assert 'in destroy_node' in text, text     # the stack shows where it hung
+        assert 'sending SIGTERM' not in text       # inside the launcher's SIGINT grace
+        assert STOP_WATCHDOG_TIMEOUT <= took < STOP_TIMEOUT, took
+    finally:
+        run.cleanup()
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_signal_to_launcher_stops_every_node_cleanly(tmp_path, signum):
     run = start_launcher(

@@ -19,6 +19,7 @@ A node file uses it like this::
 """
 
 from dataclasses import dataclass, field
+import faulthandler
 import math
 import os
 import signal
@@ -397,6 +398,7 @@ def _run_node(node_factory, args, multithreaded):
         _STOP.clear()
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _note_stop_signal)
+        _start_stop_watchdog(program)
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as error:
@@ -484,6 +486,52 @@ def _program_name(node_factory):
 
 
 _STOP = threading.Event()
+#: Longest a node may take from a stop signal to its exit before the watchdog ends it (s).
+#: Below the launcher's 5 s SIGINT grace: one IMU node of a CI graph run hung past SIGINT and
+#: SIGTERM (cause unknown; no output), and the launcher's SIGKILL failed the run.
+STOP_WATCHDOG_TIMEOUT = 3.0
+
+
+def _start_stop_watchdog(program, timeout=STOP_WATCHDOG_TIMEOUT):
+    """A daemon thread that ends the process ``timeout`` s after SIGINT or SIGTERM if it
+    is still running, after printing every thread's stack (where the stop hung).
+
+    The signal reaches the thread through ``signal.set_wakeup_fd``, written by the C-level
+    handler: a main thread stuck in a C call never runs the Python handler, but the pipe gets
+    the signal's number all the same.
+    """
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    try:
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    except ValueError:   # not the main thread of the main interpreter
+        os.close(read_fd)
+        os.close(write_fd)
+        return
+    threading.Thread(target=_stop_watchdog, args=(read_fd, program, timeout),
+                     name='stop-watchdog', daemon=True).start()
+
+
+def _stop_watchdog(read_fd, program, timeout):
+    stops = (signal.SIGINT, signal.SIGTERM)
+    while True:
+        data = os.read(read_fd, 64)
+        if not data:
+            return
+        hits = [signum for signum in data if signum in stops]
+        if hits:
+            break
+    time.sleep(timeout)
+    name = signal.Signals(hits[0]).name
+    try:
+        sys.stderr.write(f'{program}: still running {timeout:g} s after {name}; its threads:\n')
+        sys.stderr.flush()
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.write(f'{program}: leaving without the rest of its clean-up (exit 0: what it '
+                         'published went out before the stop)\n')
+        sys.stderr.flush()
+    finally:
+        os._exit(EXIT_OK)
 
 
 def _note_stop_signal(signum, frame):
