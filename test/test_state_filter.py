@@ -195,9 +195,9 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
-    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 229 (dim 20), 0 % of steps in its band; '
-                         'NIS 5.91, 75 % in band: skids lifting off, the absolute heave ~10 mm '
-                         'off',
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 140 (dim 20), 0 % of steps in its band; '
+                         'NIS 6.71, 87 % in band: skids lifting off, the absolute heave ~6 mm '
+                         'off and over-confident',
 }
 _ENSEMBLES = {}
 
@@ -511,11 +511,11 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert ukf_cost > kf_cost
 
 
-@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (60 s: '
-                   'NEES 345 of dim 20, NIS 5.91 of dim 7), but the absolute heave is off by '
-                   '~10 mm (heave rms error 8.9 mm of 5.1 mm in 6 s, 12.6 of 7.2 in 60 s) with '
-                   'the hull z accelerometer bias over-confident (e^2/P 154): the mean contact '
-                   'force the sigma points rectify is not the sea\'s')
+@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s: '
+                   'NEES 87 of dim 20, NIS 6.88 of dim 7), but the absolute heave is off by '
+                   '~6 mm (heave rms error 4.1 mm of 5.1 mm in 6 s, 7.2 of 8.5 in 30 s) with '
+                   'its variance a twentieth of that: the sea under the skids is known only '
+                   'while they are wet')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
@@ -525,6 +525,79 @@ def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     print(f'\nsealab UKF: heave rms error {err * 1e3:.1f} mm of {rms * 1e3:.1f} mm, '
           f'{per_step * 1e6:.0f} us/step')
     assert err < 0.3 * rms
+
+
+def test_ukf_reads_the_imus_through_their_anti_alias_filter_and_clip():
+    """At the true state (motion, sea at the probes, biases, sensor terms, and the anti-alias
+    states run over the true element output) the UKF's readings are the emulated IMUs' to
+    their noise, skids slamming past the full scale included; the moment expansion of the
+    linear filter is off by hundreds of sigmas on the hull z and more on the skids."""
+    from sealab_ros.core import state_ukf
+    scenario, sea = CASES['sealab_three_wing']
+    sc = load_scenario(scenario)
+    sc = dataclasses.replace(sc, duration=6.0, sea={**sc.sea, **sea})
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    dt = sc.control_every * sc.internal_dt
+    mounts = sc.imus or model.mount_names
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                stroke_noise_std=sc.stroke_noise_std)
+    readings, strokes = sensors.read_record(result)
+    N, n, p = len(result.t), model.n, model.n_probes
+    ratios = {}
+    for states in (True, False):
+        filt, _, _ = state_ukf.make_state_filter(
+            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, antialias_states=states)
+        X = np.zeros((N, filt.dim_x))
+        X[:, :n], X[:, n:2 * n] = result.q, result.v
+        X[:, filt.slice_u], X[:, filt.slice_ud] = result.inputs[:, :p], result.input_rates[:, :p]
+        bias = sensors.bias_truth(N)
+        X[:, filt.slice_accel_bias.start:filt.slice_gyro_bias.stop] = np.column_stack(
+            [bias[m][0][:, a] for m, a in filt.accel_channels]
+            + [bias[m][1][:, a] for m, a in filt.gyro_channels])
+        X[:, filt._term_col] = sensors.sensor_error_truth(filt)
+        if states:
+            v = filt.element_output(X)
+            S = np.zeros((N, filt.n_imu_rows, filt.aa_order))
+            S[0] = v[0][:, None] * filt.aa_steady
+            for k in range(N - 1):
+                S[k + 1] = S[k] @ filt.aa_A.T + v[k][:, None] * filt.aa_B
+            X[:, filt.slice_aa] = S.reshape(N, -1)
+        measured = np.array([filt.measurement_vector(
+            {m: (readings[m][0][k], readings[m][1][k]) for m in mounts}, strokes[k])[0]
+            for k in range(N)])
+        residual = (measured - filt.readings(X))[:, :filt.n_imu_rows]
+        ratios[states] = np.sqrt(np.mean(residual[10:] ** 2, axis=0) / np.diag(filt.R)[
+            :filt.n_imu_rows])
+    channels = [f'{m}.{sf.AXES[a]}' for m, a in filt.accel_channels] + [
+        f'{m}.w{sf.AXES[a]}' for m, a in filt.gyro_channels]
+    print('\nIMU residual at the truth / sqrt(R), anti-alias states: '
+          + ', '.join(f'{c} {r:.2f}' for c, r in zip(channels, ratios[True]))
+          + '; moment expansion: '
+          + ', '.join(f'{c} {r:.0f}' for c, r in zip(channels, ratios[False])))
+    peak = max(np.abs(readings[m][0][:, 2]).max() for m in mounts if m.startswith('skid'))
+    assert peak >= 0.999 * sensors.imus[mounts[0]].accel_spec.full_scale   # slams clip
+    assert np.all(ratios[True] < 1.2), ratios[True]
+    assert ratios[False][1] > 50.0 and np.all(ratios[False][2:4] > 1000.0)   # hull z, skids
+
+
+def test_ukf_considers_the_scale_factors():
+    """The unscented update never corrects a scale factor (Schmidt): estimate 0, prior kept;
+    the cross-axis terms are corrected."""
+    model, result, out, _, _, _ = filtered_run('rescue_catamaran', 3.0, 'ukf')
+    filt = out.filter
+    terms = filt.accel_sensor_terms + filt.gyro_sensor_terms
+    diagonal = np.array([a == j for _, a, j in terms])
+    cols = filt._term_col
+    assert set(filt.considered_states.tolist()) == set(cols[diagonal].tolist())
+    prior = np.concatenate([filt.accel_term_std, filt.gyro_term_std])
+    std = np.sqrt(np.diag(filt.kf.P)[cols])
+    assert np.all(np.abs(out.x[:, cols[diagonal]]) < 1e-15)   # round-off of the mean
+    np.testing.assert_allclose(std[diagonal], prior[diagonal], rtol=1e-6)
+    assert np.all(std[~diagonal] < 0.9 * prior[~diagonal])
 
 
 def test_stroke_rate_in_bow_seas_sees_the_roll_lever_arm():

@@ -18,30 +18,37 @@ record (:func:`probe_sea_model`)::
 
     u'' = -w0^2 u - 2 zeta w0 u' + eta,    eta' = -wc eta + sqrt(2 wc) s_eta w   (per probe)
 
-The drift force ``e``, the IMU biases, the IMU scale-factor and misalignment terms ``T`` and
-the readings (IMU rows with the anti-alias moment expansion, strokes) are the linear filter's
-(``state_filter``): the IMU rows' motion part is ``r (a0 + a1 A + a2 A^2) x`` of the linear
-part plus the nonlinear acceleration ``M^-1 Q_nl`` (undelayed: its derivatives are not in the
-linear ``A``), times ``(I + T)``.
+The drift force ``e``, the IMU biases and the IMU scale-factor and misalignment terms ``T``
+are the linear filter's (``state_filter``), the scale factors as Schmidt consider states
+(``sensor_error_update``; the unscented update with their gain rows at zero), the drift force
+at UKF_DRIFT_FRACTION of the sea force. Each IMU channel reads through its anti-alias filter
+as states (:meth:`UnscentedStateFilter._build_antialias`): ``y = C s + D v``, ``s' = A s + B
+v`` per sample, with ``v`` the sensing element's output, ``(I + T)`` times the specific force
+(the linear rows ``r x`` plus the nonlinear acceleration ``M^-1 Q_nl``) plus bias, clipped
+to the full scale as the IMU model clips it, and the output clipped again as its register
+is. The linear filter's moment expansion of the anti-alias filter assumes motion smooth over
+its delay; a skid's slam is not (``antialias_states=False`` gives the expansion back).
+Strokes are the linear filter's rows.
 
 The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints``
 (alpha UKF_ALPHA, beta 2, kappa UKF_KAPPA; Wan & van der Merwe 2000). filterpy calls ``fx``
 and ``hx`` once per sigma point; here the sigma points are propagated through the core model
-all at once (NonlinearForces is vectorised over a leading axis) and the readings computed at
-once and handed to filterpy in its order (:class:`BatchUnscentedKalmanFilter`). Process noise
-is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: 0.7-1.3 ms per
-5 ms step on sealab_three_wing (39 states, 79 sigma points) against 0.14-0.4 ms for the
-linear filter (36 states), on the shared CI machine.
+all at once (NonlinearForces is vectorised over a leading axis, :class:`BatchUnscented
+KalmanFilter`) and the readings of all points computed at once for the update
+(:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). Process noise
+is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: about 1.5 ms per
+5 ms step on sealab_three_wing (59 states with 20 anti-alias states, 119 sigma points) on an
+idle 2-core machine, against 0.14-0.4 ms for the linear filter (36 states).
 """
 import math
 
 import numpy as np
 import scipy.linalg
 from filterpy.common import van_loan_discretization
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
 from sealab_ros.core import state_filter as sf
-from sealab_ros.core.errors import InputError
+from sealab_ros.core.errors import InputError, require_range
 from sealab_ros.core.integrators import Integrator, foh_discretisation
 
 _SOURCE = 'UnscentedStateFilter'
@@ -61,6 +68,14 @@ LIFT_OFF_FRACTION = 0.01
 PROBE_COLOUR_RATIO = 20.0
 #: kappa of the sigma points (0: no negative weight beyond the scaled set's own).
 UKF_KAPPA = 0.0
+#: The drift force's std as a fraction of the sea force's (the linear filter's is
+#: state_filter.DRIFT_FRACTION, 0.1, an allowance for the lift its linear contacts cannot
+#: rectify). This filter has the contacts' own force; at 0.1 the drift states on the skids of
+#: sealab_cruise took -4.7 and -2.8 kN that the truth does not have, with the heaves 17 mm low.
+UKF_DRIFT_FRACTION = 0.01
+#: Noise density (m/s^2 or rad/s per sqrt(s)) of the anti-alias states: none is physical (they
+#: are a deterministic filter of the element's output); a floor keeps P positive definite.
+AA_STATE_NOISE = 1e-4
 
 
 def lift_off_fraction(model, u, ud, dt):
@@ -158,6 +173,11 @@ class UnscentedStateFilter(sf.StateFilter):
         self.probe_frequency = float(probe_frequency)
         self.probe_damping_ratio = float(probe_damping_ratio)
         self.nonlinear = Integrator(model, MAX_SUBSTEP, 'exact').nonlinear
+        self.antialias_states = bool(kwargs.pop('antialias_states', True)) \
+            and kwargs.get('compensate_delay', True)
+        self.drift_fraction = require_range(_SOURCE, 'drift_fraction',
+                                            kwargs.pop('drift_fraction', UKF_DRIFT_FRACTION),
+                                            low=0.0)
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
 
     # -- layout: [q, v, u, u', eta (per probe), e, biases, sensor terms] -----------------------
@@ -166,12 +186,15 @@ class UnscentedStateFilter(sf.StateFilter):
         super()._build_channels()
         n, p = self.n, self.model.n_probes
         n_linear = self.n_motion
-        n_motion = 2 * n + 3 * p + n
+        self._build_antialias()
+        n_aa = self.n_imu_rows * self.aa_order
+        n_motion = 2 * n + 3 * p + n + n_aa
         shift = n_motion - n_linear       # the linear filter's force and drift states replaced
         self.slice_u = slice(2 * n, 2 * n + p)
         self.slice_ud = slice(2 * n + p, 2 * n + 2 * p)
         self.slice_eta = slice(2 * n + 2 * p, 2 * n + 3 * p)
-        self.slice_e = slice(2 * n + 3 * p, n_motion)
+        self.slice_e = slice(2 * n + 3 * p, 3 * n + 3 * p)
+        self.slice_aa = slice(3 * n + 3 * p, n_motion)
         self.slice_d_int = self.slice_d = slice(0, 0)    # no force resonator states
         for name in ('slice_accel_bias', 'slice_gyro_bias', 'slice_accel_sensor',
                      'slice_gyro_sensor'):
@@ -181,11 +204,53 @@ class UnscentedStateFilter(sf.StateFilter):
         self.n_motion = n_motion
         self._term_col = self._term_col + shift
         labels, probes = self.model.dof_labels, self.model.probe_names
+        channels = [f'{mt}.{sf.AXES[a]}' for mt, a in self.accel_channels] + [
+            f'{mt}.w{sf.AXES[a]}' for mt, a in self.gyro_channels]
         self.state_names = tuple(
             [f'q:{d}' for d in labels] + [f'v:{d}' for d in labels]
             + [f'u:{pr}' for pr in probes] + [f'ud:{pr}' for pr in probes]
             + [f'eta:{pr}' for pr in probes] + [f'e:{d}' for d in labels]
+            + [f'aa{k}:{ch}' for ch in channels for k in range(self.aa_order)]
             + list(self.state_names[n_linear:]))
+
+    def _build_antialias(self):
+        """The IMU's anti-alias filter as a discrete state-space model at the filter step.
+
+        Each IMU channel reads ``y = C s + D v`` with ``s' = A s + B v`` per sample, where
+        ``v`` is the sensing element's output before the filter: the specific force through
+        scale factor and misalignment, plus bias, clipped to the full scale (the IMU model's
+        chain, ``imu_model``). The moment expansion of the linear filter is exact only for
+        motion smooth over the filter's delay; a skid's slam is not (sealab_cruise: the skid
+        accelerometers read 64 m/s^2 rms, with one step's delay the undelayed model was off by
+        78 m/s^2 rms, the hull z by 2.1 m/s^2; with the filter as states both hull channels
+        are at their noise). ``aa_order`` 0: no anti-alias states (the moment expansion).
+        """
+        self.n_imu_rows = len(self.accel_channels) + len(self.gyro_channels)
+        sos = self.imu.antialias_sos
+        if not self.antialias_states or sos is None:
+            self.antialias_states = False
+            self.aa_order = 0
+            return
+        from scipy import signal
+        if abs(self.imu.input_rate_hz * self.dt - 1.0) > 1e-9:
+            raise InputError(_SOURCE, 'imu', f'{self.imu.input_rate_hz:g} Hz',
+                             f'must sample at the filter rate {1.0 / self.dt:g} Hz for '
+                             'anti-alias states (or antialias_states=False)')
+        A, B, C, D = signal.zpk2ss(*signal.sos2zpk(sos))
+        self.aa_order = A.shape[0]
+        self.aa_A, self.aa_B = A, B[:, 0]
+        self.aa_C, self.aa_D = C[0], float(D[0, 0])
+        # Steady state of the filter for a constant input (its start, as the IMU model's).
+        self.aa_steady = np.linalg.solve(np.eye(self.aa_order) - A, B[:, 0])
+        # The undelayed rows: the filter is in the states, not in the expansion.
+        self.antialias = np.ones(1)
+        self.delay = 0.0
+        g = self.gravity
+        self._aa_offset = np.array([g if a == 2 else 0.0 for _, a in self.accel_channels]
+                                   + [0.0] * len(self.gyro_channels))
+        self._aa_full_scale = np.array(
+            [self.imu.accel_spec.full_scale] * len(self.accel_channels)
+            + [self.imu.gyro_spec.full_scale] * len(self.gyro_channels))
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -213,12 +278,19 @@ class UnscentedStateFilter(sf.StateFilter):
         A[sud, sud] = -2.0 * zeta * w0 * np.eye(p)
         A[sud, self.slice_eta] = np.eye(p)
         A[self.slice_eta, self.slice_eta] = -wc * np.eye(p)
+        # Anti-alias states: set by propagate(), not by A; a decay keeps the Lyapunov
+        # solutions of the stationary prior defined.
+        A[self.slice_aa, self.slice_aa] = -np.eye(self.slice_aa.stop - self.slice_aa.start) \
+            / self.dt
         sigma = np.maximum(self.sea_force_std, self.disturbance_floor * np.diag(m.M))
         G = np.zeros((self.dim_x, self.dim_x))
         G[self.slice_eta, self.slice_eta] = np.diag(math.sqrt(2.0 * wc) * self.probe_std
                                                     / self._probe_gain())
         G[self.slice_e, self.slice_e] = np.diag(math.sqrt(2.0 / sf.DRIFT_TIME)
-                                                * sf.DRIFT_FRACTION * sigma)
+                                                * self.drift_fraction * sigma)
+        # The anti-alias states carry no noise of their own; a small floor keeps P definite.
+        G[self.slice_aa, self.slice_aa] = AA_STATE_NOISE * np.eye(
+            self.slice_aa.stop - self.slice_aa.start)
         G[self.slice_accel_bias, self.slice_accel_bias] = self.accel_bias_walk * np.eye(
             self.n_accel_bias)
         G[self.slice_gyro_bias, self.slice_gyro_bias] = self.gyro_bias_walk * np.eye(
@@ -231,16 +303,13 @@ class UnscentedStateFilter(sf.StateFilter):
         """(Phi, Gamma0, Gamma1) of ETD2RK for a sub-step h: ``x1 = Phi x0 + Gamma0 Q0 +
         Gamma1 (Q1 - Q0)`` for a generalised force linear from Q0 to Q1 over the step
         (the integrators' first-order-hold discretisation: Gamma0 = Bd0 + Bd1, Gamma1 = Bd1)."""
-        key = ('sub', round(h, 12))
-        cached = self._transition_cache.get(key)
-        if cached is None:
+        def build():
             A, _, _, _ = self.continuous_matrices()
             B = np.zeros((self.dim_x, self.n))
             B[self.slice_v] = self.model.M_inv
             Phi, Bd0, Bd1 = foh_discretisation(A, B, h)
-            cached = (Phi, Bd0 + Bd1, Bd1)
-            self._transition_cache[key] = cached
-        return cached
+            return Phi, Bd0 + Bd1, Bd1
+        return self._cached(self._transition_cache, ('sub', round(h, 12)), build)
 
     def nonlinear_force(self, X):
         """Q_nl (N, n) of the core model at states X (N, dim_x), at the damping in force."""
@@ -252,36 +321,73 @@ class UnscentedStateFilter(sf.StateFilter):
         return self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping)
 
     def propagate(self, X, dt):
-        """States X (N, dim_x) after dt seconds of the core model (ETD2RK sub-steps)."""
-        steps = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
-        Phi, G0, G1 = self._substep_matrices(dt / steps)
+        """States X (N, dim_x) after dt seconds of the core model (ETD2RK sub-steps), the
+        anti-alias states advanced one IMU sample per filter period by the sensing element's
+        output at the start of it."""
         X = np.array(X, float)
-        for _ in range(steps):
-            Q0 = self.nonlinear_force(X)
-            Xp = X @ Phi.T + Q0 @ G0.T
-            X = Xp + (self.nonlinear_force(Xp) - Q0) @ G1.T
+        periods = max(1, int(round(dt / self.dt))) if self.antialias_states else 1
+        h = dt / periods
+        steps = max(1, int(math.ceil(h / MAX_SUBSTEP - 1e-9)))
+        Phi, G0, G1 = self._substep_matrices(h / steps)
+        for _ in range(periods):
+            if self.antialias_states:
+                v = self.element_output(X)
+                S = X[:, self.slice_aa].reshape(len(X), self.n_imu_rows, self.aa_order)
+                S_next = S @ self.aa_A.T + v[:, :, None] * self.aa_B
+            for _ in range(steps):
+                Q0 = self.nonlinear_force(X)
+                Xp = X @ Phi.T + Q0 @ G0.T
+                X = Xp + (self.nonlinear_force(Xp) - Q0) @ G1.T
+            if self.antialias_states:
+                X[:, self.slice_aa] = S_next.reshape(len(X), -1)
         return X
 
-    def readings(self, X):
-        """Noise-free readings (N, dim_z) at states X: IMU rows with (I + T), then strokes."""
+    def element_output(self, X):
+        """(N, n_imu_rows) what each IMU channel's sensing element puts out at states X, in
+        the filter's convention (z less g): the motion through (I + T), plus bias, clipped
+        to the full scale."""
         H_base, _ = self._measurement()
         rows = self.motion_rows(H_base)
         read = X @ rows.T
-        # The nonlinear acceleration M^-1 Q_nl seen by each IMU row (undelayed).
+        # The nonlinear acceleration M^-1 Q_nl seen by each IMU row.
         acc_nl = self.nonlinear_force(X) @ self.model.M_inv.T
         for k, (mount, axis) in enumerate(self.accel_channels):
             kin = self.model.mounts[mount]
             read[:, k] += acc_nl @ (kin.surge_q, kin.sway_q, kin.vertical_q)[axis]
-        Z = np.empty((len(X), self.dim_z))
-        Z[:, :rows.shape[0]] = read
+        out = read.copy()
         if len(self._term_col):
-            np.add.at(Z.T, self._term_row, (X[:, self._term_col] * read[:, self._term_source]).T)
-        bias = slice(self.slice_accel_bias.start, self.slice_gyro_bias.stop)
-        Z[:, :rows.shape[0]] += X[:, bias]
+            np.add.at(out.T, self._term_row, (X[:, self._term_col] * read[:, self._term_source]).T)
+        out += X[:, slice(self.slice_accel_bias.start, self.slice_gyro_bias.stop)]
+        if self.antialias_states:
+            offset, fs = self._aa_offset, self._aa_full_scale
+            out = np.clip(out + offset, -fs, fs) - offset
+        return out
+
+    def readings(self, X):
+        """Noise-free readings (N, dim_z) at states X: IMU rows (through the anti-alias
+        states, or with its moment expansion), then strokes."""
+        Z = np.empty((len(X), self.dim_z))
+        v = self.element_output(X)
+        k = self.n_imu_rows
+        if self.antialias_states:
+            S = X[:, self.slice_aa].reshape(len(X), k, self.aa_order)
+            # The output register saturates as well (the filter can overshoot the clip).
+            offset, fs = self._aa_offset, self._aa_full_scale
+            Z[:, :k] = np.clip(S @ self.aa_C + self.aa_D * v + offset, -fs, fs) - offset
+        else:
+            Z[:, :k] = v
         p = self.model.n_probes
-        Z[:, rows.shape[0]:] = X[:, :self.n] @ self.model.sus_G.T \
+        Z[:, k:] = X[:, :self.n] @ self.model.sus_G.T \
             + X[:, self.slice_u] @ self.model.sus_H[:, :p].T
         return Z
+
+    def start_antialias(self, X):
+        """Anti-alias states of sigma points X at their steady state for the element's
+        output (the IMU model starts its filter so)."""
+        if self.antialias_states:
+            v = self.element_output(X)
+            X[:, self.slice_aa] = (v[:, :, None] * self.aa_steady).reshape(len(X), -1)
+        return X
 
     def acceleration(self, x=None):
         """q'' of the core model at state x (default the estimate): sea, contacts, damping."""
@@ -296,14 +402,11 @@ class UnscentedStateFilter(sf.StateFilter):
 
     def transition(self, dt):
         """(F, Q, B) of the linear part over dt (Q is the UKF's additive process noise)."""
-        key = ('lin', round(float(dt), 12))
-        cached = self._transition_cache.get(key)
-        if cached is None:
+        def build():
             A, G, _, _ = self.continuous_matrices()
             F, Q = van_loan_discretization(A, G, dt)
-            cached = (F, 0.5 * (Q + Q.T), None)
-            self._transition_cache[key] = cached
-        return cached
+            return F, 0.5 * (Q + Q.T), None
+        return self._cached(self._transition_cache, ('lin', round(float(dt), 12)), build)
 
     def _damping_key(self):
         return ()     # the damping is in Q_nl, not in the matrices
@@ -318,18 +421,14 @@ class UnscentedStateFilter(sf.StateFilter):
         ukf.R = self.R.copy()
         _, ukf.Q, _ = self.transition(self.dt)
         self.kf = ukf
-        self._batch = None
         self.t = None
         self.steps = 0
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
 
-    # filterpy's update evaluates hx one sigma point at a time; the readings of all points are
-    # computed at once (vectorised) and handed out in filterpy's order.
     def _hx(self, x):
-        values, index = self._batch
-        self._batch = (values, index + 1)
-        return values[index]
+        raise RuntimeError('the readings of all sigma points are computed at once (readings): '
+                           'filterpy\'s per-point update is not used')
 
     def step(self, t, imu=None, strokes=None):
         t = float(t)
@@ -342,12 +441,20 @@ class UnscentedStateFilter(sf.StateFilter):
             _, ukf.Q, _ = self.transition(dt)
             ukf.predict(dt=dt)
         else:
-            # First call: no prediction, the sigma points of the prior are the update's.
-            ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
+            # First call: no prediction, the sigma points of the prior are the update's, their
+            # anti-alias states at the steady state of their own readings.
+            ukf.sigmas_f = self.start_antialias(ukf.points_fn.sigma_points(ukf.x, ukf.P))
+            if self.antialias_states:
+                ukf.x = ukf.Wm @ ukf.sigmas_f
+                d = ukf.sigmas_f - ukf.x
+                aa = self.slice_aa
+                jitter = np.zeros(self.dim_x)
+                jitter[aa] = (AA_STATE_NOISE * math.sqrt(self.dt)) ** 2
+                ukf.P = (d * ukf.Wc[:, None]).T @ d + np.diag(jitter)
         z, used = self.measurement_vector(imu, strokes)
         if used.any():
-            self._batch = (self.readings(ukf.sigmas_f)[:, used], 0)
-            ukf.update(z[used], R=self.R[np.ix_(used, used)])
+            self._update(z[used], self.readings(ukf.sigmas_f)[:, used],
+                         self.R[np.ix_(used, used)])
             y = ukf.y
             with np.errstate(over='ignore', invalid='ignore'):
                 self.last_nis = float(y @ np.linalg.solve(ukf.S, y))
@@ -358,6 +465,23 @@ class UnscentedStateFilter(sf.StateFilter):
         self.t = t
         self.steps += 1
         return self.x
+
+    def _update(self, z, sigmas_h, R):
+        """The unscented update (filterpy's unscented transform and cross-covariance) with
+        the considered states' gain rows at zero (Schmidt): ``P - K Pxz' - Pxz K' + K S K'``
+        holds for any gain. A scale factor trades against the unknown amplitude of the sea
+        (state_filter, sensor_error_update); estimated, sealab_cruise's hull z scale factor
+        went 1.6 % off at e^2/P 850."""
+        ukf = self.kf
+        zp, S = unscented_transform(sigmas_h, ukf.Wm, ukf.Wc, R)
+        Pxz = ukf.cross_variance(ukf.x, zp, ukf.sigmas_f, sigmas_h)
+        K = np.linalg.solve(S, Pxz.T).T
+        K[self.considered_states] = 0.0
+        y = z - zp
+        ukf.x = ukf.x + K @ y
+        KPxz = K @ Pxz.T
+        ukf.P = ukf.P - KPxz - KPxz.T + K @ S @ K.T
+        ukf.y, ukf.S, ukf.K = y, S, K
 
     # -- results (the UKF's x is 1-D) ----------------------------------------------------------
 
