@@ -33,6 +33,7 @@ CLOCK = '/clock'
 IMU_HZ = 50.0
 COMMAND_HZ = 10.0
 DURATION = 3.0              # s of bag
+BEST_EFFORT_LOSS = 0.02     # most of a best-effort topic's messages a replay may lose on the way
 JITTER = 0.008              # s; IMU log times are irregular by up to this, to be reproduced
 PUBLISH_LAG = (0.001, 0.003)  # s; publish time = log time minus a random lag (order is kept)
 T_START = 1_700_000_000 * 10**9   # ns: bag time of the first message
@@ -241,11 +242,29 @@ def check_timing(listener, topics, expected, probe, what, rate=1.0, time_index=1
     return wall
 
 
+def assert_best_effort_replay(got, expected, topic, log=''):
+    """A best-effort topic (the bag's IMU was recorded so, and is played so): every message
+    that arrives is the bag's, in its order, and at most BEST_EFFORT_LOSS of them are lost on
+    the way (the player's log says it sent them all: a datagram lost under load is not
+    resent)."""
+    position = {data: i for i, data in enumerate(expected)}
+    indices = [position.get(data) for data in got]
+    assert None not in indices, f'{topic}: a message that is not in the bag'
+    assert indices == sorted(set(indices)), f'{topic}: out of order or repeated: {indices[:20]}'
+    lost = len(expected) - len(indices)
+    if lost:
+        print(f'\n{topic}: {lost} of {len(expected)} best-effort messages lost on the way')
+    assert lost <= BEST_EFFORT_LOSS * len(expected), (
+        f'{topic}: {lost} of {len(expected)} lost\n{log}')
+
+
 def timing_errors(received, expected, rate=1.0, time_index=1):
-    """Per message (bag order): receive offset from the first minus bag offset / rate, in s."""
+    """Per message (bag order) that arrived: receive offset from the first minus bag offset /
+    rate, in s, and the receive times."""
     arrival = {}
     for now, data in received:
         arrival.setdefault(bytes(data), now)
+    expected = [e for e in expected if e[3] in arrival]
     bag_times = np.array([e[time_index] for e in expected], dtype=np.int64)
     wall = np.array([arrival[e[3]] for e in expected])
     return (wall - wall[0]) - (bag_times - bag_times[0]) * 1e-9 / rate, wall
@@ -268,8 +287,12 @@ def test_replays_every_message_identical_with_its_timing_and_a_clock(
         player = play(processes, domain, tmp_path, bag)
     for topic in (IMU, COMMAND):
         expected = [e[3] for e in written if e[0] == topic]
-        assert wait_for(lambda: listener.count(topic) >= len(expected), 5.0), player.text()
-        assert [bytes(data) for _, data in listener.messages(topic)] == expected, topic
+        wait_for(lambda: listener.count(topic) >= len(expected), 5.0)
+        got = [bytes(data) for _, data in listener.messages(topic)]
+        if topic == COMMAND:     # reliable: every message, in order
+            assert got == expected, (topic, len(got), len(expected), player.text())
+        else:
+            assert_best_effort_replay(got, expected, topic)
     check_timing(listener, (IMU, COMMAND), written, probe, 'rate 1, log time')
     text = player.text('err')
     assert f'finished: sent {len(written)} of {len(written)} messages' in text, text
@@ -298,16 +321,15 @@ def test_rate_two_halves_the_span_of_publish_times_and_plays_only_chosen_topic(
         player = play(processes, domain, tmp_path, bag, 'rate:=2.0', 'time_source:=publish',
                       f'topics:=[{IMU}]', 'publish_clock:=false')
     expected = [e for e in written if e[0] == IMU]
-    got = wait_for(lambda: listener.count(IMU) >= len(expected), 5.0)
-    index = {e[3]: i for i, e in enumerate(expected)}
-    assert got, (f'{listener.count(IMU)} of {len(expected)} received; first: '
-                 f'{[index.get(bytes(d)) for _, d in listener.messages(IMU)][:10]}\n'
-                 f'{player.text()}')
+    wait_for(lambda: listener.count(IMU) >= len(expected), 5.0)
+    assert_best_effort_replay([bytes(d) for _, d in listener.messages(IMU)],
+                              [e[3] for e in expected], IMU, player.text())
     time.sleep(QUIET)
     assert listener.count(COMMAND) == 0
     wall = check_timing(listener, (IMU,), expected, probe, 'rate 2, publish time', rate=2.0,
                         time_index=2)
-    bag_times = np.array([e[2] for e in expected], dtype=np.int64)
+    arrived = {bytes(d) for _, d in listener.messages(IMU)}
+    bag_times = np.array([e[2] for e in expected if e[3] in arrived], dtype=np.int64)
     # Wall s per bag s: the median slope between messages half the bag apart (robust to a few
     # late ones).
     half = len(wall) // 2

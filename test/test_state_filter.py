@@ -195,8 +195,8 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
-    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 140 (dim 20), 0 % of steps in its band; '
-                         'NIS 6.71, 87 % in band: skids lifting off, the absolute heave ~6 mm '
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 137 (dim 20), 0 % of steps in its band; '
+                         'NIS 7.03, 89 % in band: skids lifting off, the absolute heave ~7 mm '
                          'off and over-confident',
 }
 _ENSEMBLES = {}
@@ -512,8 +512,8 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
 
 
 @pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s: '
-                   'NEES 87 of dim 20, NIS 6.88 of dim 7), but the absolute heave is off by '
-                   '~6 mm (heave rms error 4.1 mm of 5.1 mm in 6 s, 7.2 of 8.5 in 30 s) with '
+                   'NEES 87 of dim 20, NIS 7.16 of dim 7), but the absolute heave is off by '
+                   '~6 mm (heave rms error 2.9 mm of 5.1 mm in 6 s, 6.6 of 8.5 in 30 s) with '
                    'its variance a twentieth of that: the sea under the skids is known only '
                    'while they are wet')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
@@ -550,7 +550,8 @@ def test_ukf_reads_the_imus_through_their_anti_alias_filter_and_clip():
     for states in (True, False):
         filt, _, _ = state_ukf.make_state_filter(
             model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, antialias_states=states)
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, antialias_states=states,
+            antialias_noise=False)   # R the whole output noise: the readings are the same
         X = np.zeros((N, filt.dim_x))
         X[:, :n], X[:, n:2 * n] = result.q, result.v
         X[:, filt.slice_u], X[:, filt.slice_ud] = result.inputs[:, :p], result.input_rates[:, :p]

@@ -26,8 +26,10 @@ as states (:meth:`UnscentedStateFilter._build_antialias`): ``y = C s + D v``, ``
 v`` per sample, with ``v`` the sensing element's output, ``(I + T)`` times the specific force
 (the linear rows ``r x`` plus the nonlinear acceleration ``M^-1 Q_nl``) plus bias, clipped
 to the full scale as the IMU model clips it, and the output clipped again as its register
-is. The linear filter's moment expansion of the anti-alias filter assumes motion smooth over
-its delay; a skid's slam is not (``antialias_states=False`` gives the expansion back).
+is. The sensor's white noise goes through the same states (ANTIALIAS_NOISE), coloured as the
+IMU puts it out; R keeps its direct part. The linear filter's moment expansion of the
+anti-alias filter assumes motion smooth over its delay; a skid's slam is not
+(``antialias_states=False`` gives the expansion back).
 Strokes are the linear filter's rows.
 
 The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaPoints``
@@ -73,6 +75,9 @@ UKF_KAPPA = 0.0
 #: rectify). This filter has the contacts' own force; at 0.1 the drift states on the skids of
 #: sealab_cruise took -4.7 and -2.8 kN that the truth does not have, with the heaves 17 mm low.
 UKF_DRIFT_FRACTION = 0.01
+#: Whether the IMUs' white noise is carried through the anti-alias states (coloured, as the
+#: sensor puts it out) rather than as white noise of the readings (R).
+ANTIALIAS_NOISE = True
 #: Noise density (m/s^2 or rad/s per sqrt(s)) of the anti-alias states: none is physical (they
 #: are a deterministic filter of the element's output); a floor keeps P positive definite.
 AA_STATE_NOISE = 1e-4
@@ -175,6 +180,7 @@ class UnscentedStateFilter(sf.StateFilter):
         self.nonlinear = Integrator(model, MAX_SUBSTEP, 'exact').nonlinear
         self.antialias_states = bool(kwargs.pop('antialias_states', True)) \
             and kwargs.get('compensate_delay', True)
+        self.antialias_noise = bool(kwargs.pop('antialias_noise', ANTIALIAS_NOISE))
         self.drift_fraction = require_range(_SOURCE, 'drift_fraction',
                                             kwargs.pop('drift_fraction', UKF_DRIFT_FRACTION),
                                             low=0.0)
@@ -251,6 +257,23 @@ class UnscentedStateFilter(sf.StateFilter):
         self._aa_full_scale = np.array(
             [self.imu.accel_spec.full_scale] * len(self.accel_channels)
             + [self.imu.gyro_spec.full_scale] * len(self.gyro_channels))
+        # The sensor's white noise enters before the filter (imu_model): per sample of std
+        # N sqrt(fs / 2) on v. With antialias_noise it is carried in the states (their
+        # process noise B B' var), and R keeps only its direct part D^2 var, so the filter
+        # sees the noise coloured as it is; otherwise R is the whole output variance, white.
+        self._aa_noise_var = np.zeros(self.n_imu_rows)
+        self._aa_noise_cov = np.zeros((self.aa_order, self.aa_order))
+        if self.antialias_noise:
+            density = np.array(
+                [self.imu.accel_spec.noise_density] * len(self.accel_channels)
+                + [self.imu.gyro_spec.noise_density] * len(self.gyro_channels))
+            self._aa_noise_var = density ** 2 / (2.0 * self.dt)
+            self._aa_noise_cov = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+            in_states = self._aa_noise_var * float(self.aa_C @ self._aa_noise_cov @ self.aa_C)
+            k = np.arange(self.n_imu_rows)
+            R = self.R.copy()
+            R[k, k] = np.maximum(R[k, k] - in_states, self.aa_D ** 2 * self._aa_noise_var)
+            self.R = R
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -405,6 +428,15 @@ class UnscentedStateFilter(sf.StateFilter):
         def build():
             A, G, _, _ = self.continuous_matrices()
             F, Q = van_loan_discretization(A, G, dt)
+            if self.antialias_states and self.antialias_noise:
+                # The sensor noise of each IMU sample the step spans, through the filter.
+                BB = np.outer(self.aa_B, self.aa_B)
+                block = np.zeros_like(BB)
+                power = np.eye(self.aa_order)
+                for _ in range(max(1, int(round(dt / self.dt)))):
+                    block += power @ BB @ power.T
+                    power = self.aa_A @ power
+                Q[self.slice_aa, self.slice_aa] += np.kron(np.diag(self._aa_noise_var), block)
             return F, 0.5 * (Q + Q.T), None
         return self._cached(self._transition_cache, ('lin', round(float(dt), 12)), build)
 
@@ -451,6 +483,8 @@ class UnscentedStateFilter(sf.StateFilter):
                 jitter = np.zeros(self.dim_x)
                 jitter[aa] = (AA_STATE_NOISE * math.sqrt(self.dt)) ** 2
                 ukf.P = (d * ukf.Wc[:, None]).T @ d + np.diag(jitter)
+                # The filtered sensor noise already in the states at the start.
+                ukf.P[aa, aa] += np.kron(np.diag(self._aa_noise_var), self._aa_noise_cov)
         z, used = self.measurement_vector(imu, strokes)
         if used.any():
             self._update(z[used], self.readings(ukf.sigmas_f)[:, used],
