@@ -454,11 +454,9 @@ def test_misalignments_are_estimated_and_scale_factors_considered():
 
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
-def filtered_run(vessel, duration, kind, seed=None):
-    """A seeded core run of one CASES vessel through make_state_filter(kind): (model, result,
-    OfflineRun, kind chosen, lift-off fraction, seconds per filter step)."""
-    from sealab_ros.core import state_ukf
-    import time
+def seeded_run(vessel, duration, seed=None):
+    """A seeded core run of one CASES vessel: (scenario, model, result at the filter step,
+    filter step, IMU mounts, design sea u and u')."""
     scenario, sea = CASES[vessel]
     sc = load_scenario(scenario)
     sc = dataclasses.replace(sc, duration=duration, **({'seed': seed} if seed else {}),
@@ -466,9 +464,17 @@ def filtered_run(vessel, duration, kind, seed=None):
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
     _, design_u, design_ud, _ = design_sea_record(sc, model)
+    return (sc, model, result, sc.control_every * sc.internal_dt, sc.imus or model.mount_names,
+            design_u, design_ud)
+
+
+def filtered_run(vessel, duration, kind, seed=None):
+    """A seeded core run of one CASES vessel through make_state_filter(kind): (model, result,
+    OfflineRun, kind chosen, lift-off fraction, seconds per filter step)."""
+    from sealab_ros.core import state_ukf
+    import time
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run(vessel, duration, seed)
     filt, chosen, fraction = state_ukf.make_state_filter(
         model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
         imu=sc.imu_preset,
@@ -533,15 +539,7 @@ def test_ukf_reads_the_imus_through_their_anti_alias_filter_and_clip():
     their noise, skids slamming past the full scale included; the moment expansion of the
     linear filter is off by hundreds of sigmas on the hull z and more on the skids."""
     from sealab_ros.core import state_ukf
-    scenario, sea = CASES['sealab_three_wing']
-    sc = load_scenario(scenario)
-    sc = dataclasses.replace(sc, duration=6.0, sea={**sc.sea, **sea})
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 6.0)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std)
     readings, strokes = sensors.read_record(result)
