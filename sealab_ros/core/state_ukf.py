@@ -186,7 +186,7 @@ class UnscentedStateFilter(sf.StateFilter):
                                             low=0.0)
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
 
-    # -- layout: [q, v, u, u', eta (per probe), e, biases, sensor terms] -----------------------
+    # -- layout: [q, v, u, u', eta (per probe), e, anti-alias, biases, sensor terms] ----------
 
     def _build_channels(self):
         super()._build_channels()
