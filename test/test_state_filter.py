@@ -452,6 +452,40 @@ def test_misalignments_are_estimated_and_scale_factors_considered():
                        sensor_error_update='sometimes')
 
 
+def test_coloured_sensor_noise_as_states_raises_the_low_nis():
+    """The IMU's white noise passes its anti-alias filter: the readings' noise is coloured.
+    The linear filter's default takes it as white; with the filter and each sample's noise
+    as states (antialias_states, antialias_noise='state') the low channel (the rescue
+    platform z) and the NIS come up towards their dimension."""
+    figures = {}
+    for options in ({}, {'antialias_states': True, 'antialias_noise': 'state'}):
+        scenario, sea = CASES['rescue_catamaran']
+        sc, model, result, filt, sensors = setup(scenario, sea, duration=20.0, **options)
+        channel = filt.measurement_names.index('f:platform_imu.z')
+        ratios = []
+        step = filt.step
+
+        def timed_step(t, imu=None, strokes=None, filt=filt, step=step, ratios=ratios):
+            x = step(t, imu, strokes)
+            if filt.steps > 1 and filt.last_used.all():
+                ratios.append(float(filt.kf.y[channel, 0] ** 2 / filt.kf.S[channel, channel]))
+            return x
+        filt.step = timed_step
+        out = sf.run_filter_offline(filt, result, sensors)
+        sel = result.t >= SETTLE
+        figures[bool(options)] = (float(out.nis[sel].mean()), float(np.mean(ratios[2000:])),
+                                  filt.dim_x)
+    print(f'\nrescue, 20 s: NIS {figures[False][0]:.2f} -> {figures[True][0]:.2f} of 7, '
+          f'platform z y^2/S {figures[False][1]:.3f} -> {figures[True][1]:.3f}, states '
+          f'{figures[False][2]} -> {figures[True][2]}')
+    assert figures[True][2] == figures[False][2] + 5 * 5      # 4 filter + 1 noise per channel
+    assert figures[True][1] > figures[False][1] + 0.08
+    assert figures[True][0] > figures[False][0] + 0.2
+    with pytest.raises(InputError, match='antialias_noise'):
+        sf.StateFilter(model, filt.dt, filt.sea_force_std, filt.wave_frequency,
+                       antialias_noise='sometimes')
+
+
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
 def seeded_run(vessel, duration, seed=None):

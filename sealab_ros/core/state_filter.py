@@ -162,6 +162,9 @@ ZETA_MAX = 1.0
 ZETA_FIT_MIN = 0.003
 SPECTRUM_WINDOW = 20.0
 AXES = ('x', 'y', 'z')
+#: Noise density (per sqrt(s)) of the anti-alias states (antialias_states): none is physical,
+#: a floor keeps P positive definite.
+ANTIALIAS_STATE_NOISE = 1e-4
 #: Order of the anti-alias filter's moment expansion in the IMU rows (antialias_moments).
 ANTIALIAS_ORDER = 2
 #: Sanity bound of an estimate: a displacement (cabin heave, any heave dof, any stroke) or its
@@ -305,7 +308,8 @@ class StateFilter:
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
                  compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
                  sensor_error_states=True, disturbance_floor=DISTURBANCE_ACCEL_FLOOR,
-                 sensor_error_update='estimate_misalignment', damping_levels=DAMPING_LEVELS):
+                 sensor_error_update='estimate_misalignment', damping_levels=DAMPING_LEVELS,
+                 antialias_states=False, antialias_noise=True):
         self.model = model
         n = model.n
         self.n = n
@@ -373,6 +377,11 @@ class StateFilter:
         self._unit_force_std, self._eta_per_force = self._resonator_gain()
         self.delay = group_delay_s(imu) if compensate_delay else 0.0
         self.antialias = antialias_moments(imu) if compensate_delay else np.ones(1)
+        self.antialias_states = bool(antialias_states) and bool(compensate_delay)
+        if antialias_noise not in (True, False, 'state'):
+            raise InputError(_SOURCE, 'antialias_noise', antialias_noise,
+                             "must be True, False or 'state'")
+        self.antialias_noise = antialias_noise
         self._motion_cache = None
         self._build_channels()
         self._c_nominal = model.sus_c.copy()
@@ -498,6 +507,97 @@ class StateFilter:
                                         for _, a, j in self.accel_sensor_terms])
         self.gyro_term_std = np.array([self._term_std(gyro, a, j)
                                        for _, a, j in self.gyro_sensor_terms])
+        self._build_antialias()
+        n_noise = self.n_imu_rows if self.antialias_states and \
+            self.antialias_noise == 'state' else 0
+        n_aa = self.n_imu_rows * self.aa_order + n_noise
+        self.slice_aa = slice(self.n_motion, self.n_motion + n_aa - n_noise)
+        self.slice_aa_noise = slice(self.slice_aa.stop, self.slice_aa.stop + n_noise)
+        if n_aa:
+            for name in ('slice_accel_bias', 'slice_gyro_bias', 'slice_accel_sensor',
+                         'slice_gyro_sensor'):
+                old = getattr(self, name)
+                setattr(self, name, slice(old.start + n_aa, old.stop + n_aa))
+            self._term_col = self._term_col + n_aa
+            channels = [f'{mt}.{AXES[a]}' for mt, a in self.accel_channels] + [
+                f'{mt}.w{AXES[a]}' for mt, a in self.gyro_channels]
+            names = list(self.state_names)
+            self.state_names = tuple(
+                names[:self.n_motion]
+                + [f'aa{k}:{ch}' for ch in channels for k in range(self.aa_order)]
+                + [f'aa_noise:{ch}' for ch in channels][:n_noise]
+                + names[self.n_motion:])
+            self.n_motion += n_aa
+            self.dim_x += n_aa
+
+    def _build_antialias(self):
+        """The IMU's anti-alias filter as a discrete state-space model at the filter step
+        (``antialias_states``; otherwise its moment expansion in the IMU rows).
+
+        Each IMU channel reads ``y = C s + D v`` with ``s' = A s + B v`` per sample, where
+        ``v`` is the sensing element's output before the filter: the specific force through
+        scale factor and misalignment, plus bias (the IMU model's chain, ``imu_model``; the
+        unscented filter clips it to the full scale as well). With ``antialias_noise`` the
+        sensor's white noise, which enters before the filter, is carried in the states
+        (process noise ``B B' N^2 fs/2`` per sample) and R keeps only its direct part
+        ``D^2 N^2 fs/2``: the filter sees the noise coloured as the IMU puts it out.
+        """
+        self.n_imu_rows = len(self.accel_channels) + len(self.gyro_channels)
+        sos = self.imu.antialias_sos
+        if not self.antialias_states or sos is None:
+            self.antialias_states = False
+            self.aa_order = 0
+            return
+        from scipy import signal
+        if abs(self.imu.input_rate_hz * self.dt - 1.0) > 1e-9:
+            raise InputError(_SOURCE, 'imu', f'{self.imu.input_rate_hz:g} Hz',
+                             f'must sample at the filter rate {1.0 / self.dt:g} Hz for '
+                             'anti-alias states (or antialias_states=False)')
+        A, B, C, D = signal.zpk2ss(*signal.sos2zpk(sos))
+        self.aa_order = A.shape[0]
+        self.aa_A, self.aa_B = A, B[:, 0]
+        self.aa_C, self.aa_D = C[0], float(D[0, 0])
+        # Steady state of the filter for a constant input (its start, as the IMU model's).
+        self.aa_steady = np.linalg.solve(np.eye(self.aa_order) - A, B[:, 0])
+        # The undelayed rows: the filter is in the states, not in the expansion.
+        self.antialias = np.ones(1)
+        self.delay = 0.0
+        g = self.gravity
+        self._aa_offset = np.array([g if a == 2 else 0.0 for _, a in self.accel_channels]
+                                   + [0.0] * len(self.gyro_channels))
+        self._aa_full_scale = np.array(
+            [self.imu.accel_spec.full_scale] * len(self.accel_channels)
+            + [self.imu.gyro_spec.full_scale] * len(self.gyro_channels))
+        self._aa_noise_var = np.zeros(self.n_imu_rows)
+        self._aa_noise_cov = np.zeros((self.aa_order, self.aa_order))
+        if self.antialias_noise:
+            density = np.array(
+                [self.imu.accel_spec.noise_density] * len(self.accel_channels)
+                + [self.imu.gyro_spec.noise_density] * len(self.gyro_channels))
+            self._aa_noise_var = density ** 2 / (2.0 * self.dt)
+            self._aa_noise_cov = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+            in_states = self._aa_noise_var * float(self.aa_C @ self._aa_noise_cov @ self.aa_C)
+            k = np.arange(self.n_imu_rows)
+            R = self.R.copy()
+            if self.antialias_noise == 'state':
+                # Each sample's noise is a state of its own: it reaches the reading through D
+                # and the next filter state through B, the same draw (no correlated noise
+                # left out). R keeps what is left: quantisation and the model allowance.
+                R[k, k] = np.maximum(R[k, k] - in_states - self.aa_D ** 2 * self._aa_noise_var,
+                                     1e-3 * self.aa_D ** 2 * self._aa_noise_var)
+            else:
+                R[k, k] = np.maximum(R[k, k] - in_states, self.aa_D ** 2 * self._aa_noise_var)
+            self.R = R
+
+    def _antialias_noise_block(self, dt):
+        """Process noise of the anti-alias states over dt: the sensor noise of each sample."""
+        BB = np.outer(self.aa_B, self.aa_B)
+        block = np.zeros_like(BB)
+        power = np.eye(self.aa_order)
+        for _ in range(max(1, int(round(dt / self.dt)))):
+            block += power @ BB @ power.T
+            power = self.aa_A @ power
+        return np.kron(np.diag(self._aa_noise_var), block)
 
     @staticmethod
     def _term_std(spec, a, j):
@@ -553,6 +653,13 @@ class StateFilter:
             self.n_accel_bias)
         G[self.slice_gyro_bias, self.slice_gyro_bias] = self.gyro_bias_walk * np.eye(
             self.n_gyro_bias)
+        if self.antialias_states:
+            # Set per sample by the transition; a decay keeps the Lyapunov prior defined and
+            # a noise floor keeps P definite.
+            block = slice(self.slice_aa.start, self.slice_aa_noise.stop)
+            k = block.stop - block.start
+            A[block, block] = -np.eye(k) / self.dt
+            G[block, block] = ANTIALIAS_STATE_NOISE * np.eye(k)
         return A, G, C, sigma
 
     def _damping_key(self):
@@ -601,6 +708,31 @@ class StateFilter:
             aug[:self.dim_x, :self.dim_x] = A
             aug[:self.dim_x, self.dim_x:] = Bc
             B = scipy.linalg.expm(aug * dt)[:self.dim_x, self.dim_x:]
+            if self.antialias_states:
+                # s after the step's samples (its input rows are added per step: they hold
+                # the estimate's sensor-error terms, see _antialias_transition).
+                aa = self.slice_aa
+                F[aa, :] = 0.0
+                F[aa, aa] = np.kron(np.eye(self.n_imu_rows), np.linalg.matrix_power(
+                    self.aa_A, max(1, int(round(dt / self.dt)))))
+                B[aa] = 0.0
+                if self.antialias_noise == 'state':
+                    noise = self.slice_aa_noise
+                    periods = max(1, int(round(dt / self.dt)))
+                    F[noise, :] = 0.0
+                    B[noise] = 0.0
+                    Q[noise, :] = Q[:, noise] = 0.0
+                    Q[noise, noise] = np.diag(self._aa_noise_var)
+                    # The state's noise sample enters s; those of further samples in the step
+                    # (a missed stamp) as process noise.
+                    last = np.linalg.matrix_power(self.aa_A, periods - 1) @ self.aa_B
+                    for c in range(self.n_imu_rows):
+                        F[aa.start + c * self.aa_order:aa.start + (c + 1) * self.aa_order,
+                          noise.start + c] = last
+                    if periods > 1:
+                        Q[aa, aa] += self._antialias_noise_block((periods - 1) * self.dt)
+                elif self.antialias_noise:
+                    Q[aa, aa] += self._antialias_noise_block(dt)
             return F, 0.5 * (Q + Q.T), B
         return self._cached(self._transition_cache,
                             (round(float(dt), 12), self._damping_key()), build)
@@ -861,14 +993,23 @@ class StateFilter:
                                  f'{self.t!r} by at most {MAX_STEP:g} s (reset first)')
             # The damping in force is in F, Q and H (see the module docstring: not an input).
             F, Q, _ = self.transition(dt)
+            if self.antialias_states:
+                F, shift = self._antialias_transition(F, dt)
             self.kf.predict(F=F, Q=Q)
+            if self.antialias_states:
+                self.kf.x[self.slice_aa, 0] += shift
+        elif self.antialias_states:
+            self._start_antialias()
         z, used = self.measurement_vector(imu, strokes)
         self._H, self._D = self._measurement()
         H, offset = self.linearised_measurement(self.state_vector)
+        extra = self.bilinear_variance(self.kf.P)
+        if self.antialias_states:
+            H, offset, extra = self._antialias_readings(H, offset, extra)
         z = np.where(used, z + offset, 0.0)
         if not used.all():
             H = H * used[:, None]
-        R = self.R + np.diag(self.bilinear_variance(self.kf.P))
+        R = self.R + np.diag(extra)
         self.kf.update(z[:, None], R=R, H=H)
         y = self.kf.y[used, 0]
         S = self.kf.S[np.ix_(used, used)]
@@ -878,6 +1019,63 @@ class StateFilter:
         self.t = t
         self.steps += 1
         return self.x
+
+    # -- the anti-alias states (antialias_states) ---------------------------------------------
+
+    def _element_rows(self):
+        """(J (n_imu_rows, dim_x), offset) of the sensing elements' output linearised at the
+        estimate: ``v = J x - offset`` (the undelayed IMU rows with their bias and sensor-error
+        terms, as linearised_measurement gives them)."""
+        J, offset = self.linearised_measurement(self.state_vector)
+        k = self.n_imu_rows
+        return J[:k], offset[:k]
+
+    def _antialias_transition(self, F, dt):
+        """F with the anti-alias states' input rows, and the states' affine shift: each
+        channel's ``s`` takes ``sum_j A^j B v`` over the step's samples, v at its start."""
+        J, offset = self._element_rows()
+        gain = np.zeros(self.aa_order)
+        power = np.eye(self.aa_order)
+        for _ in range(max(1, int(round(dt / self.dt)))):
+            gain += power @ self.aa_B
+            power = self.aa_A @ power
+        F = F.copy()
+        F[self.slice_aa] += np.kron(J, gain[:, None])
+        return F, -np.kron(offset, gain)
+
+    def _antialias_readings(self, H, offset, extra):
+        """The IMU rows through the filter: ``y = C s + D v``."""
+        k, order, aa = self.n_imu_rows, self.aa_order, self.slice_aa.start
+        H = H.copy()
+        offset = offset.copy()
+        extra = extra.copy()
+        H[:k] *= self.aa_D
+        offset[:k] *= self.aa_D
+        extra[:k] *= self.aa_D ** 2
+        for c in range(k):
+            H[c, aa + c * order:aa + (c + 1) * order] = self.aa_C
+            if self.antialias_noise == 'state':
+                H[c, self.slice_aa_noise.start + c] = self.aa_D
+        return H, offset, extra
+
+    def _start_antialias(self):
+        """The anti-alias states at the steady state of the elements' output at the first
+        step (as the IMU model starts its filter), with the covariance that follows, plus the
+        filtered sensor noise already in them."""
+        J, offset = self._element_rows()
+        L = np.kron(J, self.aa_steady[:, None])
+        T = np.eye(self.dim_x)
+        T[self.slice_aa] = L
+        kf = self.kf
+        kf.x = T @ kf.x
+        kf.x[self.slice_aa, 0] -= np.kron(offset, self.aa_steady)
+        P = T @ kf.P @ T.T
+        P[self.slice_aa, self.slice_aa] += np.kron(np.diag(self._aa_noise_var),
+                                                   self._aa_noise_cov)
+        noise = self.slice_aa_noise
+        P[noise, :] = P[:, noise] = 0.0
+        P[noise, noise] = np.diag(self._aa_noise_var[:noise.stop - noise.start])
+        kf.P = 0.5 * (P + P.T)
 
     # -- sanity --------------------------------------------------------------------------------
 

@@ -22,8 +22,8 @@ The drift force ``e``, the IMU biases and the IMU scale-factor and misalignment 
 are the linear filter's (``state_filter``), the scale factors as Schmidt consider states
 (``sensor_error_update``; the unscented update with their gain rows at zero), the drift force
 at UKF_DRIFT_FRACTION of the sea force. Each IMU channel reads through its anti-alias filter
-as states (:meth:`UnscentedStateFilter._build_antialias`): ``y = C s + D v``, ``s' = A s + B
-v`` per sample, with ``v`` the sensing element's output, ``(I + T)`` times the specific force
+as states (``StateFilter._build_antialias``): ``y = C s + D v``, ``s' = A s + B v`` per
+sample, with ``v`` the sensing element's output, ``(I + T)`` times the specific force
 (the linear rows ``r x`` plus the nonlinear acceleration ``M^-1 Q_nl``) plus bias, clipped
 to the full scale as the IMU model clips it, and the output clipped again as its register
 is. The sensor's white noise goes through the same states (ANTIALIAS_NOISE), coloured as the
@@ -80,7 +80,7 @@ UKF_DRIFT_FRACTION = 0.01
 ANTIALIAS_NOISE = True
 #: Noise density (m/s^2 or rad/s per sqrt(s)) of the anti-alias states: none is physical (they
 #: are a deterministic filter of the element's output); a floor keeps P positive definite.
-AA_STATE_NOISE = 1e-4
+AA_STATE_NOISE = sf.ANTIALIAS_STATE_NOISE
 
 
 def lift_off_fraction(model, u, ud, dt):
@@ -178,9 +178,11 @@ class UnscentedStateFilter(sf.StateFilter):
         self.probe_frequency = float(probe_frequency)
         self.probe_damping_ratio = float(probe_damping_ratio)
         self.nonlinear = Integrator(model, MAX_SUBSTEP, 'exact').nonlinear
-        self.antialias_states = bool(kwargs.pop('antialias_states', True)) \
-            and kwargs.get('compensate_delay', True)
-        self.antialias_noise = bool(kwargs.pop('antialias_noise', ANTIALIAS_NOISE))
+        kwargs.setdefault('antialias_states', True)
+        kwargs.setdefault('antialias_noise', ANTIALIAS_NOISE)
+        if kwargs['antialias_noise'] not in (True, False):
+            raise InputError(_SOURCE, 'antialias_noise', kwargs['antialias_noise'],
+                             'must be True or False (noise states are the linear filter\'s)')
         self.drift_fraction = require_range(_SOURCE, 'drift_fraction',
                                             kwargs.pop('drift_fraction', UKF_DRIFT_FRACTION),
                                             low=0.0)
@@ -191,8 +193,7 @@ class UnscentedStateFilter(sf.StateFilter):
     def _build_channels(self):
         super()._build_channels()
         n, p = self.n, self.model.n_probes
-        n_linear = self.n_motion
-        self._build_antialias()
+        n_linear = self.n_motion             # with the anti-alias states (StateFilter's)
         n_aa = self.n_imu_rows * self.aa_order
         n_motion = 2 * n + 3 * p + n + n_aa
         shift = n_motion - n_linear       # the linear filter's force and drift states replaced
@@ -218,62 +219,6 @@ class UnscentedStateFilter(sf.StateFilter):
             + [f'eta:{pr}' for pr in probes] + [f'e:{d}' for d in labels]
             + [f'aa{k}:{ch}' for ch in channels for k in range(self.aa_order)]
             + list(self.state_names[n_linear:]))
-
-    def _build_antialias(self):
-        """The IMU's anti-alias filter as a discrete state-space model at the filter step.
-
-        Each IMU channel reads ``y = C s + D v`` with ``s' = A s + B v`` per sample, where
-        ``v`` is the sensing element's output before the filter: the specific force through
-        scale factor and misalignment, plus bias, clipped to the full scale (the IMU model's
-        chain, ``imu_model``). The moment expansion of the linear filter is exact only for
-        motion smooth over the filter's delay; a skid's slam is not (sealab_cruise: the skid
-        accelerometers read 64 m/s^2 rms, with one step's delay the undelayed model was off by
-        78 m/s^2 rms, the hull z by 2.1 m/s^2; with the filter as states both hull channels
-        are at their noise). ``aa_order`` 0: no anti-alias states (the moment expansion).
-        """
-        self.n_imu_rows = len(self.accel_channels) + len(self.gyro_channels)
-        sos = self.imu.antialias_sos
-        if not self.antialias_states or sos is None:
-            self.antialias_states = False
-            self.aa_order = 0
-            return
-        from scipy import signal
-        if abs(self.imu.input_rate_hz * self.dt - 1.0) > 1e-9:
-            raise InputError(_SOURCE, 'imu', f'{self.imu.input_rate_hz:g} Hz',
-                             f'must sample at the filter rate {1.0 / self.dt:g} Hz for '
-                             'anti-alias states (or antialias_states=False)')
-        A, B, C, D = signal.zpk2ss(*signal.sos2zpk(sos))
-        self.aa_order = A.shape[0]
-        self.aa_A, self.aa_B = A, B[:, 0]
-        self.aa_C, self.aa_D = C[0], float(D[0, 0])
-        # Steady state of the filter for a constant input (its start, as the IMU model's).
-        self.aa_steady = np.linalg.solve(np.eye(self.aa_order) - A, B[:, 0])
-        # The undelayed rows: the filter is in the states, not in the expansion.
-        self.antialias = np.ones(1)
-        self.delay = 0.0
-        g = self.gravity
-        self._aa_offset = np.array([g if a == 2 else 0.0 for _, a in self.accel_channels]
-                                   + [0.0] * len(self.gyro_channels))
-        self._aa_full_scale = np.array(
-            [self.imu.accel_spec.full_scale] * len(self.accel_channels)
-            + [self.imu.gyro_spec.full_scale] * len(self.gyro_channels))
-        # The sensor's white noise enters before the filter (imu_model): per sample of std
-        # N sqrt(fs / 2) on v. With antialias_noise it is carried in the states (their
-        # process noise B B' var), and R keeps only its direct part D^2 var, so the filter
-        # sees the noise coloured as it is; otherwise R is the whole output variance, white.
-        self._aa_noise_var = np.zeros(self.n_imu_rows)
-        self._aa_noise_cov = np.zeros((self.aa_order, self.aa_order))
-        if self.antialias_noise:
-            density = np.array(
-                [self.imu.accel_spec.noise_density] * len(self.accel_channels)
-                + [self.imu.gyro_spec.noise_density] * len(self.gyro_channels))
-            self._aa_noise_var = density ** 2 / (2.0 * self.dt)
-            self._aa_noise_cov = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
-            in_states = self._aa_noise_var * float(self.aa_C @ self._aa_noise_cov @ self.aa_C)
-            k = np.arange(self.n_imu_rows)
-            R = self.R.copy()
-            R[k, k] = np.maximum(R[k, k] - in_states, self.aa_D ** 2 * self._aa_noise_var)
-            self.R = R
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -430,13 +375,7 @@ class UnscentedStateFilter(sf.StateFilter):
             F, Q = van_loan_discretization(A, G, dt)
             if self.antialias_states and self.antialias_noise:
                 # The sensor noise of each IMU sample the step spans, through the filter.
-                BB = np.outer(self.aa_B, self.aa_B)
-                block = np.zeros_like(BB)
-                power = np.eye(self.aa_order)
-                for _ in range(max(1, int(round(dt / self.dt)))):
-                    block += power @ BB @ power.T
-                    power = self.aa_A @ power
-                Q[self.slice_aa, self.slice_aa] += np.kron(np.diag(self._aa_noise_var), block)
+                Q[self.slice_aa, self.slice_aa] += self._antialias_noise_block(dt)
             return F, 0.5 * (Q + Q.T), None
         return self._cached(self._transition_cache, ('lin', round(float(dt), 12)), build)
 
