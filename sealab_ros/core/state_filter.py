@@ -589,12 +589,20 @@ class StateFilter:
                 R[k, k] = np.maximum(R[k, k] - in_states, self.aa_D ** 2 * self._aa_noise_var)
             self.R = R
 
+    def _imu_samples(self, dt):
+        """IMU samples in a step of dt (the IMU samples at the filter rate; at least one)."""
+        return max(1, int(round(dt / self.dt)))
+
+    def _antialias_start_noise(self):
+        """Covariance of the filtered sensor noise in the anti-alias states (stationary)."""
+        return np.kron(np.diag(self._aa_noise_var), self._aa_noise_cov)
+
     def _antialias_noise_block(self, dt):
         """Process noise of the anti-alias states over dt: the sensor noise of each sample."""
         BB = np.outer(self.aa_B, self.aa_B)
         block = np.zeros_like(BB)
         power = np.eye(self.aa_order)
-        for _ in range(max(1, int(round(dt / self.dt)))):
+        for _ in range(self._imu_samples(dt)):
             block += power @ BB @ power.T
             power = self.aa_A @ power
         return np.kron(np.diag(self._aa_noise_var), block)
@@ -712,13 +720,13 @@ class StateFilter:
                 # s after the step's samples (its input rows are added per step: they hold
                 # the estimate's sensor-error terms, see _antialias_transition).
                 aa = self.slice_aa
+                periods = self._imu_samples(dt)
                 F[aa, :] = 0.0
-                F[aa, aa] = np.kron(np.eye(self.n_imu_rows), np.linalg.matrix_power(
-                    self.aa_A, max(1, int(round(dt / self.dt)))))
+                F[aa, aa] = np.kron(np.eye(self.n_imu_rows),
+                                    np.linalg.matrix_power(self.aa_A, periods))
                 B[aa] = 0.0
                 if self.antialias_noise == 'state':
                     noise = self.slice_aa_noise
-                    periods = max(1, int(round(dt / self.dt)))
                     F[noise, :] = 0.0
                     B[noise] = 0.0
                     Q[noise, :] = Q[:, noise] = 0.0
@@ -790,6 +798,14 @@ class StateFilter:
         rows[:, self.slice_accel_bias.start:] = 0.0
         return rows
 
+    def _motion_rows(self):
+        """motion_rows of the measurement matrix in force, kept while that matrix is."""
+        H_base, _ = self._measurement()
+        motion = self._motion_cache
+        if motion is None or motion[0] is not H_base:
+            motion = self._motion_cache = (H_base, self.motion_rows(H_base))
+        return motion[1]
+
     def bilinear_variance(self, P):
         """(dim_z,) the readings' variance the linearisation drops: ``sum_j var(T_aj)
         var(r_j x)`` per IMU row (the product of two uncertain factors, second-order EKF;
@@ -797,8 +813,7 @@ class StateFilter:
         extra = np.zeros(self.dim_z)
         if not len(self._term_col):
             return extra
-        H_base, _ = self._measurement()
-        rows = self.motion_rows(H_base)[self._term_source]
+        rows = self._motion_rows()[self._term_source]
         motion_var = np.einsum('ij,jk,ik->i', rows, P, rows)
         np.add.at(extra, self._term_row, P[self._term_col, self._term_col] * motion_var)
         return extra
@@ -813,10 +828,7 @@ class StateFilter:
         ``(z + z_offset) - J x`` with ``z_offset = sum_j T_aj r_j x`` (Gelb 1974, sec. 6.1).
         """
         H_base, _ = self._measurement()
-        motion = self._motion_cache
-        if motion is None or motion[0] is not H_base:
-            motion = self._motion_cache = (H_base, self.motion_rows(H_base))
-        rows = motion[1]
+        rows = self._motion_rows()
         H = H_base.copy()
         if not len(self._term_col):
             return H, np.zeros(self.dim_z)
@@ -1036,7 +1048,7 @@ class StateFilter:
         J, offset = self._element_rows()
         gain = np.zeros(self.aa_order)
         power = np.eye(self.aa_order)
-        for _ in range(max(1, int(round(dt / self.dt)))):
+        for _ in range(self._imu_samples(dt)):
             gain += power @ self.aa_B
             power = self.aa_A @ power
         F = F.copy()
@@ -1070,8 +1082,7 @@ class StateFilter:
         kf.x = T @ kf.x
         kf.x[self.slice_aa, 0] -= np.kron(offset, self.aa_steady)
         P = T @ kf.P @ T.T
-        P[self.slice_aa, self.slice_aa] += np.kron(np.diag(self._aa_noise_var),
-                                                   self._aa_noise_cov)
+        P[self.slice_aa, self.slice_aa] += self._antialias_start_noise()
         noise = self.slice_aa_noise
         P[noise, :] = P[:, noise] = 0.0
         P[noise, noise] = np.diag(self._aa_noise_var[:noise.stop - noise.start])

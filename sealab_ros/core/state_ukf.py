@@ -78,9 +78,6 @@ UKF_DRIFT_FRACTION = 0.01
 #: Whether the IMUs' white noise is carried through the anti-alias states (coloured, as the
 #: sensor puts it out) rather than as white noise of the readings (R).
 ANTIALIAS_NOISE = True
-#: Noise density (m/s^2 or rad/s per sqrt(s)) of the anti-alias states: none is physical (they
-#: are a deterministic filter of the element's output); a floor keeps P positive definite.
-AA_STATE_NOISE = sf.ANTIALIAS_STATE_NOISE
 
 
 def lift_off_fraction(model, u, ud, dt):
@@ -257,7 +254,7 @@ class UnscentedStateFilter(sf.StateFilter):
         G[self.slice_e, self.slice_e] = np.diag(math.sqrt(2.0 / sf.DRIFT_TIME)
                                                 * self.drift_fraction * sigma)
         # The anti-alias states carry no noise of their own; a small floor keeps P definite.
-        G[self.slice_aa, self.slice_aa] = AA_STATE_NOISE * np.eye(
+        G[self.slice_aa, self.slice_aa] = sf.ANTIALIAS_STATE_NOISE * np.eye(
             self.slice_aa.stop - self.slice_aa.start)
         G[self.slice_accel_bias, self.slice_accel_bias] = self.accel_bias_walk * np.eye(
             self.n_accel_bias)
@@ -293,7 +290,7 @@ class UnscentedStateFilter(sf.StateFilter):
         anti-alias states advanced one IMU sample per filter period by the sensing element's
         output at the start of it."""
         X = np.array(X, float)
-        periods = max(1, int(round(dt / self.dt))) if self.antialias_states else 1
+        periods = self._imu_samples(dt) if self.antialias_states else 1
         h = dt / periods
         steps = max(1, int(math.ceil(h / MAX_SUBSTEP - 1e-9)))
         Phi, G0, G1 = self._substep_matrices(h / steps)
@@ -314,9 +311,7 @@ class UnscentedStateFilter(sf.StateFilter):
         """(N, n_imu_rows) what each IMU channel's sensing element puts out at states X, in
         the filter's convention (z less g): the motion through (I + T), plus bias, clipped
         to the full scale."""
-        H_base, _ = self._measurement()
-        rows = self.motion_rows(H_base)
-        read = X @ rows.T
+        read = X @ self._motion_rows().T
         # The nonlinear acceleration M^-1 Q_nl seen by each IMU row.
         acc_nl = self.nonlinear_force(X) @ self.model.M_inv.T
         for k, (mount, axis) in enumerate(self.accel_channels):
@@ -420,10 +415,10 @@ class UnscentedStateFilter(sf.StateFilter):
                 d = ukf.sigmas_f - ukf.x
                 aa = self.slice_aa
                 jitter = np.zeros(self.dim_x)
-                jitter[aa] = (AA_STATE_NOISE * math.sqrt(self.dt)) ** 2
+                jitter[aa] = (sf.ANTIALIAS_STATE_NOISE * math.sqrt(self.dt)) ** 2
                 ukf.P = (d * ukf.Wc[:, None]).T @ d + np.diag(jitter)
                 # The filtered sensor noise already in the states at the start.
-                ukf.P[aa, aa] += np.kron(np.diag(self._aa_noise_var), self._aa_noise_cov)
+                ukf.P[aa, aa] += self._antialias_start_noise()
         z, used = self.measurement_vector(imu, strokes)
         if used.any():
             self._update(z[used], self.readings(ukf.sigmas_f)[:, used],
