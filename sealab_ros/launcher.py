@@ -36,6 +36,8 @@ POLL_INTERVAL = 0.05  # s between checks of the children and the stop deadline
 SIGINT_TIMEOUT = 5.0  # s a node gets to stop on SIGINT (closing a bag takes a moment)
 SIGTERM_TIMEOUT = 3.0  # s after SIGTERM before SIGKILL
 SIGKILL_TIMEOUT = 2.0  # s to wait for the kernel after SIGKILL
+STACK_DUMP_SIGNAL = signal.SIGUSR1  # sealab_ros.nodes.common.STACK_DUMP_SIGNAL
+STACK_DUMP_WAIT = 0.5  # s for a node's stacks to come out before its SIGKILL
 DRAIN_TIMEOUT = 1.0  # s to collect output left in the pipes after the last node ended
 RESPAWN_DELAY = 1.0  # s before a respawning node is started again
 EXIT_REFUSED = 2  # a node's refused-input exit: never respawned
@@ -429,7 +431,9 @@ class Launcher:
             self._send(signal.SIGTERM)
         elif self._stage == signal.SIGTERM:
             self._say(f'{", ".join(running)} did not stop within '
-                      f'{self.timeouts[signal.SIGTERM]:g} s of SIGTERM: sending SIGKILL')
+                      f'{self.timeouts[signal.SIGTERM]:g} s of SIGTERM: asking for their '
+                      f'stacks ({STACK_DUMP_SIGNAL.name}), then sending SIGKILL')
+            self._ask_for_stacks()
             self._send(signal.SIGKILL)
         else:
             self._say(f'{", ".join(running)} still running after SIGKILL: giving up on them')
@@ -438,6 +442,19 @@ class Launcher:
                     child.returncode = -signal.SIGKILL  # leave the loop
                     child.abandoned = True
                     self.exit_codes[child.spec.name] = None
+
+    def _ask_for_stacks(self):
+        """Make each running node print its threads' stacks (a sealab node prints them from a
+        C handler, even with its main thread stuck holding the GIL), and pass them on."""
+        running = [c for c in self._children if c.returncode is None]
+        for child in running:
+            try:
+                os.kill(child.process.pid, STACK_DUMP_SIGNAL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        deadline = time.monotonic() + STACK_DUMP_WAIT
+        while running and time.monotonic() < deadline:
+            self._pump(POLL_INTERVAL)
 
     def _finish(self):
         result = self._result if self._result is not None else 0

@@ -44,6 +44,7 @@ SPAN_TOLERANCE = 0.02       # s on the whole span of a run
 START_TIMEOUT = 20.0        # s for a player to start, match and play
 EXIT_TIMEOUT = 20.0         # s for a refused player to exit
 QUIET = 0.5                 # s to watch that nothing more arrives
+CLOCK_SKEW = 0.0005         # s; a reception stamp may precede its source stamp by this much
 
 
 # -- bags ------------------------------------------------------------------------------------
@@ -381,11 +382,12 @@ def test_round_trip_through_the_recorder(synthetic, listener, processes, domain,
     recorded = tmp_path / 'recorded.mcap'
     recorder = RunningProcess(
         [PYTHON, '-m', 'sealab_ros.nodes.bag_recorder', '--ros-args', '-p', f'output:={recorded}',
-         '-p', f'topics:=[{IMU},{COMMAND}]', '-p', 'discovery_period:=0.1'],
+         '-p', f'topics:=[{IMU},{COMMAND}]', '-p', 'discovery_period:=0.1',
+         '-p', 'publish_time:=source'],
         ros_env(domain, log_dir=tmp_path))
     processes.append(recorder)
     with WakeProbe() as probe:
-        play(processes, domain, tmp_path, bag, 'publish_clock:=false')
+        player = play(processes, domain, tmp_path, bag, 'publish_clock:=false')
     time.sleep(QUIET)
     recorder.signal(signal.SIGINT)
     assert recorder.wait(10.0) == 0, recorder.text()
@@ -393,12 +395,21 @@ def test_round_trip_through_the_recorder(synthetic, listener, processes, domain,
     for topic in (IMU, COMMAND):
         assert [bytes(m[3]) for m in again if m[0] == topic] == \
             [e[3] for e in written if e[0] == topic], topic
-    # The recorder's log times (DDS reception) keep the original spacing.
+    # The recorder's log times (DDS reception) keep the original spacing, at the median: the
+    # player's own schedule is checked by the tests above, and a stall of the player process
+    # (CI: 0.33 s after its first message, caught up in a burst) shifts the messages it sent.
     errors, _ = timing_errors([(m[1] * 1e-9, m[3]) for m in again], written)
+    errors -= np.median(errors)  # the first message may be the late (or early) one
+    played = [line for line in player.text('err').splitlines() if 'finished: sent' in line]
     print(f'\nrecorded log times against the original: {describe(errors)}; {probe}')
-    assert np.percentile(np.abs(errors), 50) <= TIMING_TOLERANCE
+    assert np.percentile(np.abs(errors), 50) <= TIMING_TOLERANCE, (describe(errors), played)
+    # Each log time against the player's publish time of the same message (its DDS source
+    # timestamp, recorded as publish_time:=source): the recorder's part alone, the latency.
+    latency = np.array([(m[1] - m[2]) * 1e-9 for m in again])
+    print(f'recorded log time - publish time: {describe(latency)}')
+    assert np.all(latency >= -CLOCK_SKEW), describe(latency)
     if probe.quiet:
-        assert np.percentile(np.abs(errors), 99) <= TIMING_TOLERANCE, describe(errors)
+        assert np.percentile(np.abs(latency), 99) <= TIMING_TOLERANCE, (describe(latency), played)
 
     listener.listen_to_bag(clock=False)
     play(processes, domain, tmp_path, recorded, 'as_fast_as_possible:=true')

@@ -55,7 +55,8 @@ def test_stop_escalates_to_sigkill_within_bounds(tmp_path):
     text = run.text()
     assert code == 1, text
     assert 'did not stop within 0.5 s of SIGINT: sending SIGTERM' in text
-    assert 'did not stop within 0.5 s of SIGTERM: sending SIGKILL' in text
+    assert ('did not stop within 0.5 s of SIGTERM: asking for their stacks (SIGUSR1), '
+            'then sending SIGKILL') in text
     assert 'stubborn had to be killed' in text
     assert '[stubborn] stubborn ready' in text
     assert time.monotonic() - start < 10.0
@@ -146,6 +147,30 @@ def test_a_node_hung_in_its_stop_is_ended_by_its_watchdog_with_its_stacks(tmp_pa
 
 
 @pytest.mark.ros
+def test_a_node_hung_holding_the_gil_prints_its_stacks_before_its_sigkill(tmp_path):
+    """A main thread stuck in a C call that keeps the GIL (an rmw deadlock at a stop) freezes
+    the watchdog thread too; the launcher's stack request reaches a C handler all the same."""
+    from sealab_ros.launcher import SIGTERM_TIMEOUT
+    run = start_launcher(
+        [('talker', fixture('talker.py'), ['-p', 'hang_holding_gil:=true'], {})],
+        ros_env(log_dir=tmp_path))
+    try:
+        assert run.wait_for_output('talker ready', READY_TIMEOUT), run.text()
+        run.signal(signal.SIGINT)
+        code = run.wait(STOP_TIMEOUT + SIGTERM_TIMEOUT)
+        text = run.text()
+        assert code == 1, text
+        assert_all_gone(run)
+        assert 'talker hanging in destroy_node, holding the GIL' in text
+        assert 'still running' not in text, text  # the Python watchdog could not run
+        assert 'asking for their stacks (SIGUSR1), then sending SIGKILL' in text, text
+        assert 'in destroy_node' in text, text    # the stack says where it hung
+        assert 'talker had to be killed' in text, text
+    finally:
+        run.cleanup()
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_signal_to_launcher_stops_every_node_cleanly(tmp_path, signum):
     run = start_launcher(
@@ -229,10 +254,10 @@ def make_node(monkeypatch, tmp_path):
             monkeypatch.setenv(key, value)
     made = []
 
-    def make(*ros_args):
+    def make(*ros_args, node_class=Node):
         context = Context()
         rclpy.init(args=['checker', '--ros-args', *ros_args], context=context)
-        node = Node('checker', context=context)
+        node = node_class('checker', context=context)
         made.append((node, context))
         return node
 
@@ -331,3 +356,25 @@ def test_stamps_round_trip_and_reject_nonfinite():
     assert reject_nonfinite([1.0, 2.0]).tolist() == [1.0, 2.0]
     assert reject_nonfinite([1.0, math.nan]) is None
     assert reject_nonfinite(['a']) is None
+
+
+@pytest.mark.ros
+def test_sealab_nodes_register_no_middleware_events_unless_asked(make_node):
+    """rclpy's default QoS-event handlers are what the pinned rmw can deadlock on at a stop
+    (SealabNode's docstring); a sealab node has none, a plain rclpy node has them."""
+    from rclpy.event_handler import PublisherEventCallbacks
+    from std_msgs.msg import Float64
+
+    from sealab_ros.nodes.common import RELIABLE_QOS, SealabNode
+    node = make_node(node_class=SealabNode)
+    publisher = node.create_publisher(Float64, 'chatter', RELIABLE_QOS)
+    subscription = node.create_subscription(Float64, 'chatter', lambda m: None, RELIABLE_QOS)
+    assert publisher.event_handlers == [] and subscription.event_handlers == []
+    # rclpy's own publisher of the node (parameter events) goes through the same method.
+    assert all(p.event_handlers == [] for p in node.publishers), list(node.publishers)
+    asked = node.create_publisher(Float64, 'asked', RELIABLE_QOS, event_callbacks=(
+        PublisherEventCallbacks(incompatible_qos=lambda event: None,
+                                use_default_callbacks=False)))
+    assert len(asked.event_handlers) == 1
+    plain = make_node().create_publisher(Float64, 'chatter', RELIABLE_QOS)
+    assert len(plain.event_handlers) >= 1

@@ -45,7 +45,6 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidTopicNameException,
                               ParameterUninitializedException)
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -58,6 +57,7 @@ from sealab_ros.bag import msgdefs
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.core.errors import InputError
 from sealab_ros.nodes import topics as topic_names
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, EXIT_OK, ParamSpec,
                                      declare_validated_parameters, run_node, wake_executor)
 
@@ -233,7 +233,7 @@ class _Played:
         self.total = total
 
 
-class BagPlayer(Node):
+class BagPlayer(SealabNode):
     """Play the bag named by parameter ``bag`` onto its topics, then finish (exit 0)."""
 
     def __init__(self):

@@ -33,7 +33,6 @@ import rclpy
 import rclpy.exceptions
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -42,6 +41,7 @@ from sealab_ros.bag import msgdefs
 from sealab_ros.bag.writer import (BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE, MAX_CHUNK_SIZE,
                                    MIN_CHUNK_SIZE)
 from sealab_ros.core.errors import InputError
+from sealab_ros.nodes.common import dump_stacks_on_signal, SealabNode
 
 NODE_NAME = 'bag_recorder'
 READER_NODE = f'{NODE_NAME}_reader'  # owns the recorded subscriptions
@@ -97,7 +97,7 @@ def adapt_qos(offers, depth):
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
 
 
-class BagRecorder(Node):
+class BagRecorder(SealabNode):
     """Record the topics named by parameter ``topics`` (all, if empty) to ``output``."""
 
     def __init__(self, **kwargs):
@@ -122,11 +122,11 @@ class BagRecorder(Node):
         # The recorded subscriptions live on a node of their own (the plant's t = 0 waits for
         # it by name). Each arrival wakes the executor, which stamps the log time on arrival
         # where rmw gives no reception time; its callback then drains the whole queue.
-        self._reader_node = rclpy.create_node(READER_NODE,
-                                              namespace=self.get_namespace(),
-                                              context=self.context,
-                                              start_parameter_services=False,
-                                              enable_rosout=False)
+        self._reader_node = SealabNode(READER_NODE,
+                                       namespace=self.get_namespace(),
+                                       context=self.context,
+                                       start_parameter_services=False,
+                                       enable_rosout=False)
         self._started = time.monotonic()
         self.create_timer(p['discovery_period'], self._discover)
         if p['flush_period'] > 0.0:
@@ -405,6 +405,7 @@ def main(args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    dump_stacks_on_signal()
     node = None
     try:
         try:

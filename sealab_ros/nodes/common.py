@@ -35,10 +35,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -365,6 +367,35 @@ def make_executor(multithreaded=False):
     return SingleThreadedExecutor()
 
 
+class SealabNode(Node):
+    """A Node whose publishers and subscriptions register no middleware (QoS) events unless a
+    caller asks for them.
+
+    rclpy gives each one default incompatible-QoS and incompatible-type handlers. Under the
+    pinned rmw_fastrtps (8.4.3) an executor (un)registering such an event's callback takes the
+    event's mutex and then the DDS reader's or writer's, while a DDS thread reporting a match
+    takes them the other way round (an AB-BA deadlock, ros2/rmw_fastrtps#890, fixed upstream in
+    2026). At a stop, when every peer leaves at once, the main thread freezes there holding the
+    GIL, which also freezes the stop watchdog: one node of a CI graph run did not stop on SIGINT
+    nor SIGTERM. Without the events there is nothing to (un)register. The incompatible-QoS
+    warning is still logged by the other side of a mismatch (``ros2 topic echo`` has it).
+    """
+
+    def create_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None,
+                         **kwargs):
+        if event_callbacks is None:
+            event_callbacks = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(
+            msg_type, topic, qos_profile, event_callbacks=event_callbacks, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *,
+                            event_callbacks=None, **kwargs):
+        if event_callbacks is None:
+            event_callbacks = SubscriptionEventCallbacks(use_default_callbacks=False)
+        return super().create_subscription(
+            msg_type, topic, callback, qos_profile, event_callbacks=event_callbacks, **kwargs)
+
+
 def wake_executor(node):
     """Make the executor spinning ``node`` look at its futures again (from any thread)."""
     executor = node.executor
@@ -399,6 +430,7 @@ def _run_node(node_factory, args, multithreaded):
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _note_stop_signal)
         _start_stop_watchdog(program)
+        dump_stacks_on_signal()
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as error:
@@ -532,6 +564,21 @@ def _stop_watchdog(read_fd, program, timeout):
         sys.stderr.flush()
     finally:
         os._exit(EXIT_OK)
+
+
+#: Signal on which a node prints every thread's Python stack (the launcher sends it to a node
+#: that did not stop on SIGTERM, before its SIGKILL).
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+
+
+def dump_stacks_on_signal(signum=STACK_DUMP_SIGNAL):
+    """Print every thread's stack on stderr when ``signum`` arrives. faulthandler's handler
+    is C and needs no GIL: it also reports a process whose main thread is stuck in a C call
+    that holds the GIL, which the stop watchdog (a Python thread) cannot."""
+    try:
+        faulthandler.register(signum, all_threads=True, chain=False)
+    except (RuntimeError, ValueError):  # no usable stderr (closed fd)
+        pass
 
 
 def _note_stop_signal(signum, frame):

@@ -60,7 +60,6 @@ from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 import yaml
@@ -68,6 +67,7 @@ import yaml
 from sealab_ros.core.damper_laws import DamperState, LAWS, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, declare_validated_parameters, Diagnostics,
                                      ParameterError, ParamSpec, RELIABLE_QOS, run_node,
                                      STANDARD_COUNTERS, WARN_COUNTERS,
@@ -147,7 +147,7 @@ def probe_state(model, cabin_signals=True):
     return DamperState(stroke=zeros, stroke_rate=zeros, **derived)
 
 
-class DamperController(Node):
+class DamperController(SealabNode):
     """Semi-active damper law node: estimates (or truth) in, damper/command out."""
 
     def __init__(self):

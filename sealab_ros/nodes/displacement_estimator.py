@@ -26,7 +26,6 @@ padding is ``dropped``.
 
 from builtin_interfaces.msg import Time
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from sealab_ros.core import displacement as dp
@@ -34,6 +33,7 @@ from sealab_ros.core.displacement_stream import StampedDisplacement
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.scenario import load_scenario
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (Diagnostics, ParamSpec, SCENARIO_PARAMETER,
                                      declare_validated_parameters, run_node)
 
@@ -51,7 +51,7 @@ def default_mounts(scenario, model):
     return [m for m in mounts if model.spec.sensor_mounts[m].body != model.spec.cabin]
 
 
-class DisplacementEstimator(Node):
+class DisplacementEstimator(SealabNode):
     """Per mount: stamped IMU samples in, stamped displacement out, a fixed latency later."""
 
     def __init__(self):

@@ -22,10 +22,10 @@ import time
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics,
                                      ParameterError, ParamSpec, RELIABLE_QOS, run_node)
 
@@ -62,7 +62,7 @@ class _Stream:
         self.last_release = 0.0
 
 
-class FaultRelay(Node):
+class FaultRelay(SealabNode):
     """Drop and delay the messages of some topics on their way to others."""
 
     def __init__(self):

@@ -15,13 +15,13 @@ sample would make a run depend on the network, and a reliable publisher still se
 best-effort subscribers (a reliable subscriber cannot match a best-effort publisher).
 """
 
-from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.imu_model import imu_covariance, ImuModel
 from sealab_ros.core.scenario import IMU_PRESETS, load_scenario
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParamSpec,
                                      SCENARIO_PARAMETER)
 from sealab_ros.nodes.common import RELIABLE_QOS, reject_nonfinite, run_node
@@ -32,13 +32,12 @@ NO_ORIENTATION = -1.0          # sensor_msgs/Imu: orientation_covariance[0] = -1
 MEASURED_QOS = RELIABLE_QOS
 
 
-
 def default_seed(scenario, mounts, mount):
     """Seed of a mount's error model when none is given: distinct per mount, fixed per run."""
     return scenario.seed * SEED_PER_SCENARIO_SEED + list(mounts).index(mount)
 
 
-class ImuSensor(Node):
+class ImuSensor(SealabNode):
     """Turn the truth at one mount into a measurement, sample by sample."""
 
     def __init__(self):

@@ -71,7 +71,6 @@ import math
 
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 import numpy as np
@@ -85,6 +84,7 @@ from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
 from sealab_ros.core.scenario import design_sea_record, estimator_settings
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParameterError,
                                      ParamSpec, reject_nonfinite, RELIABLE_QOS, run_node,
                                      STANDARD_COUNTERS, WARN_COUNTERS,
@@ -145,7 +145,7 @@ def parameter_specs(scenario, model):
     ]
 
 
-class StateEstimator(Node):
+class StateEstimator(SealabNode):
     """Kalman filter node: IMUs + strokes in, estimate/odom and estimate/suspension out."""
 
     def __init__(self):

@@ -40,7 +40,6 @@ import time
 import numpy as np
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -54,6 +53,7 @@ from sealab_ros.core.measured_in import drive_block
 from sealab_ros.core.scenario import TIME_MODES, load_scenario
 from sealab_ros.core.simulate import mount_reading, snapshot
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, Diagnostics, ParamSpec, RELIABLE_QOS,
                                      declare_validated_parameters, run_node, wake_executor,
                                      WARN_COUNTERS)
@@ -107,7 +107,7 @@ PARAMS = [
 RECORDER_SETTLE = 1.5
 
 
-class VesselPlant(Node):
+class VesselPlant(SealabNode):
 
     def __init__(self):
         super().__init__('vessel_plant')

@@ -29,7 +29,6 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -38,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.scenario import startup_ramp, load_scenario, sea_record, TIME_MODES
 from sealab_ros.nodes import topics
+from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, declare_validated_parameters, Diagnostics,
                                      SCENARIO_PARAMETER)
 from sealab_ros.nodes.common import ParamSpec, run_node, SENSOR_QOS
@@ -83,7 +83,7 @@ def earth_fixed_rate(scenario, model, t, field):
     return field.vertical_velocity * r[:, None] + field.elevation * r1[:, None]
 
 
-class WaveGenerator(Node):
+class WaveGenerator(SealabNode):
     """Publish the precomputed sea record block by block, paced by the clock or the wall."""
 
     def __init__(self):
