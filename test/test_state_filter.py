@@ -525,8 +525,12 @@ def filtered_run(vessel, duration, kind, seed=None):
 def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     from sealab_ros.core import state_ukf
     # The choice: the design sea's linear response has the skids dry (sealab at cruise).
-    for vessel, expected in (('fridsma_cabin', 'kf'), ('sealab_three_wing', 'ukf')):
-        scenario, sea = CASES[vessel]
+    # The rescue catamaran's contacts lift off at times but stay mostly wet: the linear filter
+    # (its sea model fitted to the residual); the UKF was worse there or not buildable.
+    for vessel, expected in (('fridsma_cabin', 'kf'), ('sealab_three_wing', 'ukf'),
+                             ('default', 'kf'), ('rescue_impact_large_heave', 'kf'),
+                             ('rescue_measured_in', 'kf')):
+        scenario, sea = CASES.get(vessel, (vessel, None))
         sc = load_scenario(scenario)
         sc = dataclasses.replace(sc, duration=20.0,
                                  **({'sea': {**sc.sea, **sea}} if sea else {}))
@@ -549,6 +553,34 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert np.all(np.isfinite(out.x))
     assert err < 0.5 * rms
     assert ukf_cost > kf_cost
+    # In the default scenario (Hs 0.42 m: contacts dry 49 % of the linear response's time) the
+    # linear filter is the better one by far (30 s, seeds 1-3: 13.2 against 62.2 mm).
+    errors = {}
+    for kind in ('kf', 'ukf'):
+        model, result, out = default_scenario_run(kind, 15.0)
+        errors[kind] = out.rms_error(model.dof_index('platform.heave'), 5.0)
+    print(f'default scenario, 15 s: heave rms error KF {errors["kf"] * 1e3:.1f} mm, UKF '
+          f'{errors["ukf"] * 1e3:.1f} mm')
+    assert errors['kf'] < 0.5 * errors['ukf']
+
+
+def default_scenario_run(kind, duration):
+    """The default scenario (its own sea and seed) through make_state_filter(kind)."""
+    from sealab_ros.core import state_ukf
+    sc = dataclasses.replace(load_scenario('default'), duration=duration)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    dt = sc.control_every * sc.internal_dt
+    mounts = sc.imus or model.mount_names
+    filt, _, _ = state_ukf.make_state_filter(
+        model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
+        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
+    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                stroke_noise_std=sc.stroke_noise_std,
+                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    return model, result, sf.run_filter_offline(filt, result, sensors)
 
 
 @pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s: '

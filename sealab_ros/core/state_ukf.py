@@ -62,9 +62,15 @@ MAX_SUBSTEP = 0.005
 #: contact's kink, not only the tangent at the mean: sealab_cruise, 20 s, NEES 209 at 1.0 and
 #: 370 at 0.5, 1e7 at 0.1).
 UKF_ALPHA = 1.0
-#: A vessel whose contacts are dry (or pull) for more than this fraction of the design sea's
-#: linear response needs this filter (:func:`lift_off_fraction`).
-LIFT_OFF_FRACTION = 0.01
+#: ``make_state_filter(kind='auto')`` takes this filter for a vessel whose contacts are dry (or
+#: pull) for more than this fraction of the design sea's linear response
+#: (:func:`lift_off_fraction`): a craft that jumps. Measured (30 s, seeds 1-3, cabin heave rms
+#: error KF / UKF): sealab_cruise at 5 kn, fraction 1.00, 10.6 / 8.3 mm (NIS 4.4 / 7.0 of 7);
+#: the rescue catamaran's contacts lift off for a while but mostly stay wet, and there the UKF
+#: is worse or fails: default 0.49, 13.2 / 62.2 mm; the 0.8 Hz impact sea 0.34, 247 mm / a
+#: diverged UKF; rescue_measured_in 0.86, no UKF at all (its design sea has no linear sea force
+#: to fit the UKF's). At 0.01 (the earlier bound) all four took the UKF.
+LIFT_OFF_FRACTION = 0.95
 #: Corner of the noise colouring the probe elevation, as a multiple of w0: high, the elevation
 #: rate at speed is rough over a filter step.
 PROBE_COLOUR_RATIO = 20.0
