@@ -994,3 +994,80 @@ def test_start_up_from_rest_keeps_the_biases_out_of_the_absolute_heave():
           f'{errors["stationary"] * 1e3:.1f} mm (stationary prior) of {motion * 1e3:.1f} mm')
     assert errors['rest'] < errors['stationary']
     assert errors['rest'] < 0.25 * motion
+
+
+def test_a_filter_whose_innovations_run_away_reports_a_fault():
+    """fault() reads the innovations too: readings gone mad (white 30 m/s^2 on every
+    accelerometer from 3 s) keep the median NIS over DIVERGENCE_WINDOW far beyond its rows
+    with every state still finite and within its bounds, from half the window on (the
+    median: not the first wild reading); the clean part raises nothing."""
+    from sealab_ros.core import state_ukf
+    sc = dataclasses.replace(load_scenario('default'), duration=5.0)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    dt = sc.control_every * sc.internal_dt
+    mounts = sc.imus or model.mount_names
+    filt, _, _ = state_ukf.make_state_filter(
+        model, dt, design_u, design_ud, sc.internal_dt, kind='kf', mounts=mounts,
+        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
+    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                stroke_noise_std=sc.stroke_noise_std,
+                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    readings, strokes = sensors.read_record(result)
+    rng = np.random.default_rng(3)
+    onset = 3.0
+    faults = []
+    for k, tk in enumerate(result.t):
+        imu = {}
+        for m in mounts:
+            accel, gyro = readings[m][0][k], readings[m][1][k]
+            if tk >= onset:
+                accel = accel + rng.normal(0.0, 30.0, np.shape(accel))
+            imu[m] = (accel, gyro)
+        filt.step(tk, imu, strokes[k])
+        faults.append(filt.fault())
+    clean = result.t < onset
+    assert not any(faults[k] for k in np.flatnonzero(clean)), [f for f in faults if f][:1]
+    first = next(k for k, f in enumerate(faults) if f)
+    print(f'\nfirst fault {result.t[first] - onset:.2f} s after the onset: {faults[first]}')
+    assert faults[first].startswith('diverged: median NIS')
+    assert 0.4 * sf.DIVERGENCE_WINDOW <= result.t[first] - onset <= 0.5 * sf.DIVERGENCE_WINDOW \
+        + 2 * dt
+    assert np.all(np.isfinite(filt.state_vector))
+
+
+def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
+    """The case that set DIVERGENCE_NIS_RATIO: filter:=ukf on the 0.8 Hz large-heave impact
+    sea tracks for a few seconds, then diverges (NIS ~1e5 at 7.7 s) with its heave still below
+    the absurd bound; fault() says so, so the node resets it and publishes no such estimate."""
+    from sealab_ros.core import state_ukf
+    sc = dataclasses.replace(load_scenario('rescue_impact_large_heave'), duration=9.0)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    dt = sc.control_every * sc.internal_dt
+    mounts = sc.imus or model.mount_names
+    filt, _, _ = state_ukf.make_state_filter(
+        model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
+        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
+    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                stroke_noise_std=sc.stroke_noise_std,
+                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    readings, strokes = sensors.read_record(result)
+    cabin = model.dof_index('platform.heave')
+    fault_at = None
+    for k, tk in enumerate(result.t):
+        filt.step(tk, {m: (readings[m][0][k], readings[m][1][k]) for m in mounts}, strokes[k])
+        reason = filt.fault()
+        if reason:
+            fault_at = tk
+            break
+    assert fault_at is not None, 'the UKF no longer diverges here: revisit the docs and bound'
+    error = abs(filt.state_vector[cabin] - result.q[k, cabin])
+    print(f'\nUKF on the impact sea: fault at {fault_at:.2f} s, heave error {error:.2f} m: '
+          f'{reason}')
+    assert reason.startswith('diverged: median NIS'), reason
+    assert fault_at > 3.0

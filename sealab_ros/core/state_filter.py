@@ -178,6 +178,13 @@ ABSURD_DISPLACEMENT = 100.0
 #: The bound on a roll or pitch estimate and its std (rad): ~57 deg, far past the small angles
 #: of the model.
 ABSURD_ANGLE = 1.0
+#: A filter whose median NIS over the last DIVERGENCE_WINDOW seconds exceeds
+#: DIVERGENCE_NIS_RATIO times its measurement rows has lost the vessel, sane-looking state or
+#: not: a consistent one's median is about its rows (chi-square), and the median ignores a few
+#: wild readings. The UKF on the 0.8 Hz impact sea went from ~7 to 1e5 as it diverged, its
+#: heaves still inside ABSURD_RANGE_FACTOR.
+DIVERGENCE_WINDOW = 1.0
+DIVERGENCE_NIS_RATIO = 20.0
 #: Decimals of the damping (N s/m) that key the cached F, Q, H.
 DAMPING_KEY_DECIMALS = 3
 #: The damping the model takes is the one told rounded to a grid of this many steps over each
@@ -1097,12 +1104,39 @@ class StateFilter:
         span = span[np.isfinite(span)]
         return ABSURD_RANGE_FACTOR * float(span.max()) if span.size else ABSURD_DISPLACEMENT
 
+    @property
+    def last_nis(self):
+        """NIS of the last update (None before the first step, 0.0 with no reading used)."""
+        return self._last_nis
+
+    @last_nis.setter
+    def last_nis(self, value):
+        # Every step sets it (None at a reset): the window of the divergence check follows.
+        self._last_nis = value
+        if value is None:
+            self._nis_window = collections.deque(
+                maxlen=max(1, int(round(DIVERGENCE_WINDOW / self.dt))))
+        elif math.isfinite(value):
+            self._nis_window.append(value)
+
+    def _divergence(self):
+        """Why the innovations say the filter has diverged (DIVERGENCE_NIS_RATIO), or None."""
+        window = self._nis_window
+        if len(window) < window.maxlen:
+            return None
+        median = float(np.median(window))
+        if median <= DIVERGENCE_NIS_RATIO * self.dim_z:
+            return None
+        return (f'diverged: median NIS {median:.3g} over the last {DIVERGENCE_WINDOW:g} s, '
+                f'above {DIVERGENCE_NIS_RATIO:g} x its {self.dim_z} measurement rows')
+
     def fault(self):
         """None if the estimate is sane, else why not (the offending states, once each).
 
         Not sane: any state or covariance entry NaN or inf; a translation (heave) dof or a
         stroke, or its std, beyond :attr:`absurd_displacement`; a rotation dof or its std beyond
-        ABSURD_ANGLE. A filter with a fault must be reset (its estimate is not to be used).
+        ABSURD_ANGLE; innovations far beyond their covariance for DIVERGENCE_WINDOW (a
+        diverged filter). A filter with a fault must be reset (its estimate is not to be used).
         """
         x, P = self.state_vector, self.kf.P
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
@@ -1121,7 +1155,7 @@ class StateFilter:
         bad = [f'{name} = {value:.3g} (std {math.sqrt(max(v, 0.0)):.3g}, bound {bound:g})'
                for name, value, v, bound in checks
                if abs(value) > bound or v > bound * bound or v < 0.0]
-        return f'absurd estimate: {"; ".join(bad)}' if bad else None
+        return f'absurd estimate: {"; ".join(bad)}' if bad else self._divergence()
 
     # -- HeaveEstimator interface (stamp bookkeeping) -----------------------------------------
 

@@ -60,8 +60,10 @@ grows. Inputs for stamps already processed are refused ('out_of_order'); stamp 0
 jump back of more than 1 s restarts the filter ('restarts'). Safety net: a filter whose state or
 covariance turns non-finite, or (state filter) absurd (a heave, stroke or its std beyond
 ``state_filter.ABSURD_RANGE_FACTOR`` = 100 times the vessel's stroke range, an angle beyond
-ABSURD_ANGLE), is reset at once ('filter_resets', WARN; the offending states logged, the first
-time in full, then at most every 5 s) and such an estimate is never published. The full rules are
+ABSURD_ANGLE), or diverged (its median NIS over ``DIVERGENCE_WINDOW`` above
+``DIVERGENCE_NIS_RATIO`` times its rows), is reset at once ('filter_resets', WARN; the
+offending states logged, the first time in full, then at most every 5 s) and such an estimate
+is never published. The full rules are
 :class:`sealab_ros.core.heave_filter.HeaveEstimator`'s.
 Note for lockstep runs: a message that is lost (not merely invalid) can only be given up when
 newer stamps come, which the plant sends only after a command; until then the controller's
