@@ -564,10 +564,11 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert errors['kf'] < 0.5 * errors['ukf']
 
 
-def default_scenario_run(kind, duration):
-    """The default scenario (its own sea and seed) through make_state_filter(kind)."""
+def scenario_filter(name, duration, kind):
+    """A shipped scenario as it is (its own sea and seed), simulated, with a fresh
+    make_state_filter(kind) and its sensors: (model, result, filter, sensors, mounts)."""
     from sealab_ros.core import state_ukf
-    sc = dataclasses.replace(load_scenario('default'), duration=duration)
+    sc = dataclasses.replace(load_scenario(name), duration=duration)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
@@ -580,6 +581,12 @@ def default_scenario_run(kind, duration):
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std,
                                 stroke_range=(filt.stroke_low, filt.stroke_high))
+    return model, result, filt, sensors, mounts
+
+
+def default_scenario_run(kind, duration):
+    """The default scenario through make_state_filter(kind), offline: (model, result, run)."""
+    model, result, filt, sensors, _ = scenario_filter('default', duration, kind)
     return model, result, sf.run_filter_offline(filt, result, sensors)
 
 
@@ -1001,20 +1008,8 @@ def test_a_filter_whose_innovations_run_away_reports_a_fault():
     accelerometer from 3 s) keep the median NIS over DIVERGENCE_WINDOW far beyond its rows
     with every state still finite and within its bounds, from half the window on (the
     median: not the first wild reading); the clean part raises nothing."""
-    from sealab_ros.core import state_ukf
-    sc = dataclasses.replace(load_scenario('default'), duration=5.0)
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind='kf', mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    model, result, filt, sensors, mounts = scenario_filter('default', 5.0, 'kf')
+    dt = filt.dt
     readings, strokes = sensors.read_record(result)
     rng = np.random.default_rng(3)
     onset = 3.0
@@ -1042,20 +1037,8 @@ def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
     """The case that set DIVERGENCE_NIS_RATIO: filter:=ukf on the 0.8 Hz large-heave impact
     sea tracks for a few seconds, then diverges (NIS ~1e5 at 7.7 s) with its heave still below
     the absurd bound; fault() says so, so the node resets it and publishes no such estimate."""
-    from sealab_ros.core import state_ukf
-    sc = dataclasses.replace(load_scenario('rescue_impact_large_heave'), duration=9.0)
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    model, result, filt, sensors, mounts = scenario_filter(
+        'rescue_impact_large_heave', 9.0, 'ukf')
     readings, strokes = sensors.read_record(result)
     cabin = model.dof_index('platform.heave')
     fault_at = None
