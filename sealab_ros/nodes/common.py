@@ -375,10 +375,11 @@ class SealabNode(Node):
     pinned rmw_fastrtps (8.4.3) an executor (un)registering such an event's callback takes the
     event's mutex and then the DDS reader's or writer's, while a DDS thread reporting a match
     takes them the other way round (an AB-BA deadlock, ros2/rmw_fastrtps#890, fixed upstream in
-    2026). At a stop, when every peer leaves at once, the main thread freezes there holding the
-    GIL, which also freezes the stop watchdog: one node of a CI graph run did not stop on SIGINT
-    nor SIGTERM. Without the events there is nothing to (un)register. The incompatible-QoS
-    warning is still logged by the other side of a mismatch (``ros2 topic echo`` has it).
+    2026). At a stop, when every peer leaves at once, a main thread caught there holds the
+    GIL, which freezes the stop watchdog too: the likeliest cause (not reproduced) of a CI graph
+    node that stopped on neither SIGINT nor SIGTERM. Without the events there is nothing to
+    (un)register. The incompatible-QoS warning is still logged by the other side of a mismatch
+    (``ros2 topic echo`` has it).
     """
 
     def create_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None,
