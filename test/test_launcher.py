@@ -147,24 +147,52 @@ def test_a_node_hung_in_its_stop_is_ended_by_its_watchdog_with_its_stacks(tmp_pa
 
 
 @pytest.mark.ros
-def test_a_node_hung_holding_the_gil_prints_its_stacks_before_its_sigkill(tmp_path):
-    """A main thread stuck in a C call that keeps the GIL (an rmw deadlock at a stop) freezes
-    the watchdog thread too; the launcher's stack request reaches a C handler all the same."""
-    from sealab_ros.launcher import SIGTERM_TIMEOUT
+def test_a_clean_up_hung_holding_the_gil_is_ended_by_the_teardown_watchdog(tmp_path):
+    """A clean-up stuck in a C call that keeps the GIL (a CI listener hung so in rclpy's
+    Node.destroy_node) freezes the stop watchdog thread; the watcher process started at the
+    clean-up asks for the stacks and ends the node with SIGTERM, inside the SIGINT grace."""
+    from sealab_ros.nodes.common import STACK_DUMP_PAUSE, TEARDOWN_TIMEOUT
     run = start_launcher(
         [('talker', fixture('talker.py'), ['-p', 'hang_holding_gil:=true'], {})],
         ros_env(log_dir=tmp_path))
     try:
         assert run.wait_for_output('talker ready', READY_TIMEOUT), run.text()
+        stopped_at = time.monotonic()
+        run.signal(signal.SIGINT)
+        code = run.wait(STOP_TIMEOUT)
+        took = time.monotonic() - stopped_at
+        text = run.text()
+        assert code == 0, text
+        assert_all_gone(run)
+        assert 'talker hanging in destroy_node, holding the GIL' in text
+        assert 'still running' not in text, text  # the Python watchdog could not run
+        assert f'still in its clean-up {TEARDOWN_TIMEOUT:g} s after its stop' in text, text
+        assert 'in destroy_node' in text, text    # the stack says where it hung
+        assert 'ending it with SIGTERM' in text, text
+        assert 'sending SIGTERM' not in text, text  # inside the launcher's SIGINT grace
+        assert TEARDOWN_TIMEOUT + STACK_DUMP_PAUSE <= took < STOP_TIMEOUT, took
+    finally:
+        run.cleanup()
+
+
+@pytest.mark.ros
+def test_a_node_hung_holding_the_gil_prints_its_stacks_before_its_sigkill(tmp_path):
+    """Hung so in a callback, before any clean-up: neither watchdog runs, and the launcher's
+    stack request reaches faulthandler's C handler all the same before the SIGKILL."""
+    from sealab_ros.launcher import SIGTERM_TIMEOUT
+    run = start_launcher(
+        [('talker', fixture('talker.py'), ['-p', 'hang_holding_gil_after:=5'], {})],
+        ros_env(log_dir=tmp_path))
+    try:
+        assert run.wait_for_output('talker hanging in on_timer', READY_TIMEOUT), run.text()
         run.signal(signal.SIGINT)
         code = run.wait(STOP_TIMEOUT + SIGTERM_TIMEOUT)
         text = run.text()
         assert code == 1, text
         assert_all_gone(run)
-        assert 'talker hanging in destroy_node, holding the GIL' in text
-        assert 'still running' not in text, text  # the Python watchdog could not run
+        assert 'still running' not in text and 'still in its clean-up' not in text, text
         assert 'asking for their stacks (SIGUSR1), then sending SIGKILL' in text, text
-        assert 'in destroy_node' in text, text    # the stack says where it hung
+        assert 'in on_timer' in text, text
         assert 'talker had to be killed' in text, text
     finally:
         run.cleanup()

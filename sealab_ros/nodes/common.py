@@ -478,6 +478,8 @@ def _run_node(node_factory, args, multithreaded):
         raise
     finally:
         _ignore_sigint()  # a second Ctrl-C must not interrupt closing a bag
+        if threading.current_thread() is threading.main_thread():
+            _arm_teardown_watchdog(program)
         # A spin interrupted between taking a message and running its callback leaves rclpy's
         # handler coroutine un-awaited; Python would warn about it at exit. Harmless.
         warnings.filterwarnings(
@@ -570,6 +572,55 @@ def _stop_watchdog(read_fd, program, timeout):
 #: Signal on which a node prints every thread's Python stack (the launcher sends it to a node
 #: that did not stop on SIGTERM, before its SIGKILL).
 STACK_DUMP_SIGNAL = signal.SIGUSR1
+#: Longest a node's clean-up (executor, acknowledgements, node and rclpy teardown) may take
+#: before its teardown watchdog ends it (s): after the stop watchdog's STOP_WATCHDOG_TIMEOUT
+#: (which cannot run while a C call holds the GIL), within the launcher's 5 s SIGINT grace.
+TEARDOWN_TIMEOUT = 3.5
+STACK_DUMP_PAUSE = 0.3  # s for the stacks to come out before the SIGTERM
+_TEARDOWN_WATCHER = '''
+import os, select, signal, sys, time
+parent, timeout, program, dump, pause = (int(sys.argv[1]), float(sys.argv[2]), sys.argv[3],
+                                         int(sys.argv[4]), float(sys.argv[5]))
+if not select.select([sys.stdin], [], [], timeout)[0]:  # readable: the node exited (EOF)
+    os.write(2, (program + ': still in its clean-up ' + sys.argv[2] + ' s after its stop '
+                 '(the middleware teardown); its threads:\\n').encode())
+    os.kill(parent, dump)
+    time.sleep(pause)
+    os.write(2, (program + ': ending it with SIGTERM: what it published went out before '
+                 'its stop\\n').encode())
+    os.kill(parent, signal.SIGTERM)
+'''
+
+
+def _arm_teardown_watchdog(program, timeout=TEARDOWN_TIMEOUT):
+    """Start a watcher process that ends this one with SIGTERM, after asking it for its
+    stacks, if it is still running ``timeout`` s from now; this process exiting disarms it
+    (the watcher's stdin, a pipe whose only write end is here, closes).
+
+    For a clean-up stuck in a C call that holds the GIL, where no Python thread (the stop
+    watchdog) can run: one CI listener hung so in rclpy's ``Node.destroy_node``, in the rcl
+    node's destruction, after its publishers and subscriptions were gone. SIGTERM goes back
+    to its default action here, which the kernel carries out without the process; the
+    launcher takes a node ended by SIGTERM as stopped. A node that cannot start the watcher
+    (no fork) does without.
+    """
+    import subprocess
+    read_fd, write_fd = os.pipe()
+    try:
+        subprocess.Popen(
+            [sys.executable, '-I', '-S', '-c', _TEARDOWN_WATCHER, str(os.getpid()),
+             f'{timeout:g}', program, str(int(STACK_DUMP_SIGNAL)), f'{STACK_DUMP_PAUSE:g}'],
+            stdin=read_fd, stdout=subprocess.DEVNULL, close_fds=True)
+    except OSError:
+        os.close(write_fd)
+        return
+    finally:
+        os.close(read_fd)
+    _TEARDOWN_PIPES.append(write_fd)  # open until this process exits
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+_TEARDOWN_PIPES = []
 
 
 def dump_stacks_on_signal(signum=STACK_DUMP_SIGNAL):
