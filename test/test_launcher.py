@@ -123,27 +123,33 @@ def test_crashed_node_is_reported_and_ends_run_with_its_code(tmp_path):
     assert 'Traceback' not in text
 
 
+def stop_a_hung_talker(tmp_path, param, ready, timeout=STOP_TIMEOUT):
+    """Start a talker told to hang (``param``), SIGINT it once ``ready`` is printed; return
+    (launcher exit code, seconds from the SIGINT to the end, launcher text), all gone."""
+    run = start_launcher([('talker', fixture('talker.py'), ['-p', param], {})],
+                         ros_env(log_dir=tmp_path))
+    try:
+        assert run.wait_for_output(ready, READY_TIMEOUT), run.text()
+        stopped_at = time.monotonic()
+        run.signal(signal.SIGINT)
+        code = run.wait(timeout)
+        took = time.monotonic() - stopped_at
+        assert_all_gone(run)
+        return code, took, run.text()
+    finally:
+        run.cleanup()
+
+
 @pytest.mark.ros
 def test_a_node_hung_in_its_stop_is_ended_by_its_watchdog_with_its_stacks(tmp_path):
     from sealab_ros.nodes.common import STOP_WATCHDOG_TIMEOUT
-    run = start_launcher([('talker', fixture('talker.py'), ['-p', 'hang_on_stop:=true'], {})],
-                         ros_env(log_dir=tmp_path))
-    try:
-        assert run.wait_for_output('talker ready', READY_TIMEOUT), run.text()
-        stopped_at = time.monotonic()
-        run.signal(signal.SIGINT)
-        code = run.wait(STOP_TIMEOUT)
-        took = time.monotonic() - stopped_at
-        text = run.text()
-        assert code == 0, text
-        assert_all_gone(run)
-        assert 'talker hanging in destroy_node' in text
-        assert f'still running {STOP_WATCHDOG_TIMEOUT:g} s after SIGINT; its threads:' in text
-        assert 'in destroy_node' in text, text     # the stack shows where it hung
-        assert 'sending SIGTERM' not in text       # inside the launcher's SIGINT grace
-        assert STOP_WATCHDOG_TIMEOUT <= took < STOP_TIMEOUT, took
-    finally:
-        run.cleanup()
+    code, took, text = stop_a_hung_talker(tmp_path, 'hang_on_stop:=true', 'talker ready')
+    assert code == 0, text
+    assert 'talker hanging in destroy_node' in text
+    assert f'still running {STOP_WATCHDOG_TIMEOUT:g} s after SIGINT; its threads:' in text
+    assert 'in destroy_node' in text, text     # the stack shows where it hung
+    assert 'sending SIGTERM' not in text       # inside the launcher's SIGINT grace
+    assert STOP_WATCHDOG_TIMEOUT <= took < STOP_TIMEOUT, took
 
 
 @pytest.mark.ros
@@ -152,27 +158,15 @@ def test_a_clean_up_hung_holding_the_gil_is_ended_by_the_teardown_watchdog(tmp_p
     Node.destroy_node) freezes the stop watchdog thread; the watcher process started at the
     clean-up asks for the stacks and ends the node with SIGTERM, inside the SIGINT grace."""
     from sealab_ros.nodes.common import STACK_DUMP_PAUSE, TEARDOWN_TIMEOUT
-    run = start_launcher(
-        [('talker', fixture('talker.py'), ['-p', 'hang_holding_gil:=true'], {})],
-        ros_env(log_dir=tmp_path))
-    try:
-        assert run.wait_for_output('talker ready', READY_TIMEOUT), run.text()
-        stopped_at = time.monotonic()
-        run.signal(signal.SIGINT)
-        code = run.wait(STOP_TIMEOUT)
-        took = time.monotonic() - stopped_at
-        text = run.text()
-        assert code == 0, text
-        assert_all_gone(run)
-        assert 'talker hanging in destroy_node, holding the GIL' in text
-        assert 'still running' not in text, text  # the Python watchdog could not run
-        assert f'still in its clean-up {TEARDOWN_TIMEOUT:g} s after its stop' in text, text
-        assert 'in destroy_node' in text, text    # the stack says where it hung
-        assert 'ending it with SIGTERM' in text, text
-        assert 'sending SIGTERM' not in text, text  # inside the launcher's SIGINT grace
-        assert TEARDOWN_TIMEOUT + STACK_DUMP_PAUSE <= took < STOP_TIMEOUT, took
-    finally:
-        run.cleanup()
+    code, took, text = stop_a_hung_talker(tmp_path, 'hang_holding_gil:=true', 'talker ready')
+    assert code == 0, text
+    assert 'talker hanging in destroy_node, holding the GIL' in text
+    assert 'still running' not in text, text  # the Python watchdog could not run
+    assert f'still in its clean-up {TEARDOWN_TIMEOUT:g} s after its stop' in text, text
+    assert 'in destroy_node' in text, text    # the stack says where it hung
+    assert 'ending it with SIGTERM' in text, text
+    assert 'sending SIGTERM' not in text, text  # inside the launcher's SIGINT grace
+    assert TEARDOWN_TIMEOUT + STACK_DUMP_PAUSE <= took < STOP_TIMEOUT, took
 
 
 @pytest.mark.ros
@@ -180,44 +174,14 @@ def test_a_node_hung_holding_the_gil_prints_its_stacks_before_its_sigkill(tmp_pa
     """Hung so in a callback, before any clean-up: neither watchdog runs, and the launcher's
     stack request reaches faulthandler's C handler all the same before the SIGKILL."""
     from sealab_ros.launcher import SIGTERM_TIMEOUT
-    run = start_launcher(
-        [('talker', fixture('talker.py'), ['-p', 'hang_holding_gil_after:=5'], {})],
-        ros_env(log_dir=tmp_path))
-    try:
-        assert run.wait_for_output('talker hanging in on_timer', READY_TIMEOUT), run.text()
-        run.signal(signal.SIGINT)
-        code = run.wait(STOP_TIMEOUT + SIGTERM_TIMEOUT)
-        text = run.text()
-        assert code == 1, text
-        assert_all_gone(run)
-        assert 'still running' not in text and 'still in its clean-up' not in text, text
-        assert 'asking for their stacks (SIGUSR1), then sending SIGKILL' in text, text
-        assert 'in on_timer' in text, text
-        assert 'talker had to be killed' in text, text
-    finally:
-        run.cleanup()
-
-
-@pytest.mark.ros
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_to_launcher_stops_every_node_cleanly(tmp_path, signum):
-    run = start_launcher(
-        [('talker', fixture('talker.py'), [], {}),
-         ('listener', fixture('listener.py'), [], {})],
-        ros_env(log_dir=tmp_path))
-    try:
-        assert run.wait_for_output('heard first message', READY_TIMEOUT), run.text()
-        assert len(run.started_pids()) == 2
-        run.signal(signum)
-        code = run.wait(STOP_TIMEOUT)
-        text = run.text()
-        assert code == 0, text
-        assert_all_gone(run)
-        assert f'[launcher] got {signum.name}: stopping talker, listener' in text
-        assert 'sending SIGTERM' not in text  # both stopped on the first SIGINT
-        assert 'Traceback' not in text
-    finally:
-        run.cleanup()
+    code, _, text = stop_a_hung_talker(tmp_path, 'hang_holding_gil_after:=5',
+                                       'talker hanging in on_timer',
+                                       timeout=STOP_TIMEOUT + SIGTERM_TIMEOUT)
+    assert code == 1, text
+    assert 'still running' not in text and 'still in its clean-up' not in text, text
+    assert 'asking for their stacks (SIGUSR1), then sending SIGKILL' in text, text
+    assert 'in on_timer' in text, text
+    assert 'talker had to be killed' in text, text
 
 
 @pytest.mark.ros

@@ -489,9 +489,10 @@ def test_coloured_sensor_noise_as_states_raises_the_low_nis():
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
 def seeded_run(vessel, duration, seed=None):
-    """A seeded core run of one CASES vessel: (scenario, model, result at the filter step,
-    filter step, IMU mounts, design sea u and u')."""
-    scenario, sea = CASES[vessel]
+    """A seeded core run of one CASES vessel, or of a shipped scenario by name as it is (seed
+    None: the scenario's own): (scenario, model, result at the filter step, filter step, IMU
+    mounts, design sea u and u')."""
+    scenario, sea = CASES.get(vessel, (vessel, None))
     sc = load_scenario(scenario)
     sc = dataclasses.replace(sc, duration=duration, **({'seed': seed} if seed else {}),
                              **({'sea': {**sc.sea, **sea}} if sea else {}))
@@ -503,19 +504,26 @@ def seeded_run(vessel, duration, seed=None):
             design_u, design_ud)
 
 
-def filtered_run(vessel, duration, kind, seed=None):
-    """A seeded core run of one CASES vessel through make_state_filter(kind): (model, result,
-    OfflineRun, kind chosen, lift-off fraction, seconds per filter step)."""
+def scenario_filter(vessel, duration, kind, seed=None):
+    """seeded_run with a fresh make_state_filter(kind) and the sensors it reads: (model,
+    result, filter, SensorEmulator, kind chosen, lift-off fraction)."""
     from sealab_ros.core import state_ukf
-    import time
     sc, model, result, dt, mounts, design_u, design_ud = seeded_run(vessel, duration, seed)
     filt, chosen, fraction = state_ukf.make_state_filter(
         model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
-        imu=sc.imu_preset,
-        stroke_noise_std=sc.stroke_noise_std)
+        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std,
                                 stroke_range=(filt.stroke_low, filt.stroke_high))
+    return model, result, filt, sensors, chosen, fraction
+
+
+def filtered_run(vessel, duration, kind, seed=None):
+    """A seeded core run of one CASES vessel through make_state_filter(kind): (model, result,
+    OfflineRun, kind chosen, lift-off fraction, seconds per filter step)."""
+    import time
+    model, result, filt, sensors, chosen, fraction = scenario_filter(vessel, duration, kind,
+                                                                     seed)
     start = time.perf_counter()
     out = sf.run_filter_offline(filt, result, sensors)
     per_step = (time.perf_counter() - start) / len(result.t)
@@ -564,29 +572,9 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert errors['kf'] < 0.5 * errors['ukf']
 
 
-def scenario_filter(name, duration, kind):
-    """A shipped scenario as it is (its own sea and seed), simulated, with a fresh
-    make_state_filter(kind) and its sensors: (model, result, filter, sensors, mounts)."""
-    from sealab_ros.core import state_ukf
-    sc = dataclasses.replace(load_scenario(name), duration=duration)
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
-    return model, result, filt, sensors, mounts
-
-
 def default_scenario_run(kind, duration):
     """The default scenario through make_state_filter(kind), offline: (model, result, run)."""
-    model, result, filt, sensors, _ = scenario_filter('default', duration, kind)
+    model, result, filt, sensors, _, _ = scenario_filter('default', duration, kind)
     return model, result, sf.run_filter_offline(filt, result, sensors)
 
 
@@ -1008,7 +996,8 @@ def test_a_filter_whose_innovations_run_away_reports_a_fault():
     accelerometer from 3 s) keep the median NIS over DIVERGENCE_WINDOW far beyond its rows
     with every state still finite and within its bounds, from half the window on (the
     median: not the first wild reading); the clean part raises nothing."""
-    model, result, filt, sensors, mounts = scenario_filter('default', 5.0, 'kf')
+    model, result, filt, sensors, _, _ = scenario_filter('default', 5.0, 'kf')
+    mounts = filt.mounts
     dt = filt.dt
     readings, strokes = sensors.read_record(result)
     rng = np.random.default_rng(3)
@@ -1037,8 +1026,9 @@ def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
     """The case that set DIVERGENCE_NIS_RATIO: filter:=ukf on the 0.8 Hz large-heave impact
     sea tracks for a few seconds, then diverges (NIS ~1e5 at 7.7 s) with its heave still below
     the absurd bound; fault() says so, so the node resets it and publishes no such estimate."""
-    model, result, filt, sensors, mounts = scenario_filter(
-        'rescue_impact_large_heave', 9.0, 'ukf')
+    model, result, filt, sensors, _, _ = scenario_filter('rescue_impact_large_heave', 9.0,
+                                                         'ukf')
+    mounts = filt.mounts
     readings, strokes = sensors.read_record(result)
     cabin = model.dof_index('platform.heave')
     fault_at = None

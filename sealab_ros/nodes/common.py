@@ -616,11 +616,8 @@ def _arm_teardown_watchdog(program, timeout=TEARDOWN_TIMEOUT):
         return
     finally:
         os.close(read_fd)
-    _TEARDOWN_PIPES.append(write_fd)  # open until this process exits
+    # write_fd stays open, never closed here: the process's exit is what closes it.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-_TEARDOWN_PIPES = []
 
 
 def dump_stacks_on_signal(signum=STACK_DUMP_SIGNAL):
