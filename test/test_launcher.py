@@ -185,6 +185,28 @@ def test_a_node_hung_holding_the_gil_prints_its_stacks_before_its_sigkill(tmp_pa
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_to_launcher_stops_every_node_cleanly(tmp_path, signum):
+    run = start_launcher(
+        [('talker', fixture('talker.py'), [], {}),
+         ('listener', fixture('listener.py'), [], {})],
+        ros_env(log_dir=tmp_path))
+    try:
+        assert run.wait_for_output('heard first message', READY_TIMEOUT), run.text()
+        assert len(run.started_pids()) == 2
+        run.signal(signum)
+        code = run.wait(STOP_TIMEOUT)
+        text = run.text()
+        assert code == 0, text
+        assert_all_gone(run)
+        assert f'[launcher] got {signum.name}: stopping talker, listener' in text
+        assert 'sending SIGTERM' not in text  # both stopped on the first SIGINT
+        assert 'Traceback' not in text
+    finally:
+        run.cleanup()
+
+
+@pytest.mark.ros
 def test_out_of_range_parameter_from_params_file_exits_2_with_a_clear_message(tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text('talker:\n  ros__parameters:\n    rate_hz: 5000.0\n')
