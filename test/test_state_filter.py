@@ -149,9 +149,10 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'sealab_three_wing': 'NEES 31.1 above [14.8, 25.9]: the skids leave the water; the linear '
-                         'filter cannot follow and the drift and sensor-error states absorb '
-                         'the contact forces',
+    'sealab_three_wing': 'NEES 27.3 above [16.1, 24.3] (31.1 with the clipped skid readings '
+                         'fused as linear): the skids leave the water; the linear filter '
+                         'cannot follow and the drift and sensor-error states absorb the '
+                         'contact forces',
 }
 NIS_STATUS = {
     'fridsma_cabin': 'NIS 7.51 below [7.90, 8.10] (6251 independent): the hull z and cabin z '
@@ -161,7 +162,8 @@ NIS_STATUS = {
     'rescue_catamaran': 'NIS 6.74 below [6.89, 7.11] (4312 independent): platform z reads '
                         'y^2/S 0.75 (0.75 with no scale-factor error), the platform gyro 0.91, '
                         'platform y 0.99 and the pontoons 1.00-1.05',
-    'sealab_three_wing': 'NIS 3.61 below [6.91, 7.09]: contacts lifting off (not linear); '
+    'sealab_three_wing': 'NIS 3.46 below [6.51, 6.69] (dim 6.6: clipped readings censored): '
+                         'contacts lifting off (not linear); '
                          'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
                          'the spectral one)',
 }
@@ -486,6 +488,84 @@ def test_coloured_sensor_noise_as_states_raises_the_low_nis():
                        antialias_noise='sometimes')
 
 
+def test_clipped_imu_readings_are_not_fused_by_the_linear_filter():
+    """A linear row cannot read a clip, and a clip is one-sided (a skid's slam): a reading at
+    or beyond SATURATION_FRACTION of full scale, and its channel's readings for the anti-alias
+    filter's settling time after it, are left out and counted. The UKF, whose readings clip
+    as the IMU does, fuses them."""
+    from sealab_ros.core import state_ukf
+    sc = load_scenario('sealab_cruise')
+    model = sc.model()
+    filt = sf.StateFilter(model, 0.005, np.ones(model.n), 3.0, mounts=sc.imus,
+                          imu=sc.imu_preset)
+    full_scale = filt.imu.accel_spec.full_scale
+    level = {m: (np.array([0.0, 0.0, model.gravity]), np.zeros(3)) for m in sc.imus}
+    row = filt.measurement_names.index('f:skid_front_imu.z')
+    imu_rows = slice(0, filt.n_imu_rows)
+    hold = filt.saturation_hold
+    assert 0.005 <= hold <= 0.05
+    for sign, t0 in ((1.0, 1.0), (-1.0, 2.0)):
+        reading = np.array([0.0, 0.0, sign * sf.SATURATION_FRACTION * full_scale])
+        _, used = filt.measurement_vector({**level, 'skid_front_imu': (reading, np.zeros(3))},
+                                          None, t=t0)
+        assert not used[row] and np.count_nonzero(used[imu_rows]) == filt.n_imu_rows - 1
+        _, used = filt.measurement_vector(level, None, t=t0 + hold - 1e-4)
+        assert not used[row]
+        _, used = filt.measurement_vector(level, None, t=t0 + hold + 1e-4)
+        assert used[imu_rows].all()
+    assert filt.saturated_readings == 4
+    reading = np.array([0.0, 0.0, 0.99 * sf.SATURATION_FRACTION * full_scale])
+    _, used = filt.measurement_vector({**level, 'skid_front_imu': (reading, np.zeros(3))},
+                                      None, t=3.0)
+    assert used[imu_rows].all()
+    filt.measurement_vector({**level, 'skid_front_imu': (-reading / 0.99, np.zeros(3))},
+                            None, t=4.0)
+    filt.reset()                         # a restart forgets the hold
+    _, used = filt.measurement_vector(level, None, t=4.0 + 1e-3)
+    assert used[imu_rows].all() and filt.saturated_readings == 5
+    assert state_ukf.UnscentedStateFilter.rejects_saturation is False
+
+
+@pytest.mark.parametrize('sign', [1.0, -1.0])
+def test_a_clipped_reading_is_fused_as_the_bound_it_is(sign):
+    """The censored update: a reading known only to be past its clip moves the filter as
+    conditioning the joint Gaussian of state and reading on that truncation does. Oracle: a
+    Monte Carlo of 400 000 draws from the prior's joint Gaussian of the predicted reading,
+    another state and the reading's noise, kept where the reading is past the bound (the
+    full 38-state prior is too ill-conditioned to sample: eigenvalues up to 8e14)."""
+    sc = load_scenario('sealab_cruise')
+    model = sc.model()
+    filt = sf.StateFilter(model, 0.005, np.full(model.n, 2.0e4), 20.0, mounts=sc.imus,
+                          imu=sc.imu_preset, initial='stationary')
+    row = filt.measurement_names.index('f:skid_front_imu.z')
+    h = filt.measurement_matrix()[0][row].copy()
+    h[list(filt.considered_states)] = 0.0      # the consider states take no gain
+    x0, P0 = filt.kf.x[:, 0].copy(), filt.kf.P.copy()
+    r = float(filt.R[row, row])
+    mu, s = float(h @ x0), math.sqrt(float(h @ P0 @ h) + r)
+    bound = mu + sign * 0.7 * s                # a clip above (below) the predicted reading
+    rows = np.array([h, np.eye(filt.dim_x)[model.dof_index('hull.heave')]])
+    rng = np.random.default_rng(5)
+    draws = rng.multivariate_normal(rows @ x0, rows @ P0 @ rows.T, size=400_000)
+    reading = draws[:, 0] + rng.normal(0.0, math.sqrt(r), len(draws))
+    kept = draws[sign * (reading - bound) >= 0.0]
+    filt._censored_update(row, bound, sign, h, r)
+    x, P = filt.kf.x[:, 0], filt.kf.P
+    for name, v, column in (('reading', rows[0], 0), ('hull heave', rows[1], 1)):
+        mc_mean, mc_std = float(np.mean(kept[:, column])), float(np.std(kept[:, column]))
+        mean, std = float(v @ x), math.sqrt(float(v @ P @ v))
+        prior_std = math.sqrt(float(v @ P0 @ v))
+        print(f'{name}: prior {float(v @ x0):+.4g} +- {prior_std:.4g}, censored update '
+              f'{mean:+.4g} +- {std:.4g}, Monte Carlo {mc_mean:+.4g} +- {mc_std:.4g}')
+        assert abs(mean - mc_mean) < 0.02 * prior_std
+        assert abs(std - mc_std) < 0.02 * prior_std
+    assert sign * (float(h @ x) - mu) > 0.5 * s        # pulled past the clip's side
+    # A prediction far past the clip learns nothing from it.
+    before = filt.kf.x.copy()
+    filt._censored_update(row, float(h @ x) - sign * 50.0 * s, sign, h, r)
+    np.testing.assert_array_equal(filt.kf.x, before)
+
+
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
 def seeded_run(vessel, duration, seed=None):
@@ -796,23 +876,32 @@ def test_fault_tells_a_diverged_or_non_finite_filter():
 
 def test_estimator_resets_a_corrupted_filter_and_never_returns_its_estimate():
     """A corrupting input through the node's bookkeeping (HeaveEstimator, as state_estimator
-    feeds it): one finite but absurd IMU reading (1e200 m/s^2: it passes the NaN check) wrecks
-    the filter; the safety net resets it, counts it, reports why, and goes on tracking."""
+    feeds it): one finite but absurd IMU reading (1e200 m/s^2: it passes the NaN check). The
+    filter leaves it out as beyond the IMU's full scale; told no full scale, it fuses it and
+    is wrecked, and the safety net resets it, counts it, reports why, and goes on tracking."""
     model, result, filt, sensors = _two_imu_case(50.0, 294.0, duration=12.0)
     readings, strokes = sensors.read_record(result)
     cabin = model.dof_index('platform.heave')
     bad_at = 150
-    # Without the net the reading does corrupt the filter.
+    # The filter knows the IMU's full scale and leaves the reading out; told none (inf), it
+    # fuses it, and without the net the reading corrupts the filter.
     probe = sf.StateFilter(filt.model, filt.dt, filt.sea_force_std, filt.wave_frequency,
                            mounts=filt.mounts, imu=filt.imu,
                            stroke_noise_std=filt.stroke_noise_std)
-    for k in range(bad_at + 1):
-        f = readings['platform_imu'][0][k] * (1e200 if k == bad_at else 1.0)
-        probe.step(result.t[k], {'platform_imu': (f, readings['platform_imu'][1][k]),
-                                 'pontoon_left_imu': (readings['pontoon_left_imu'][0][k],
-                                                      readings['pontoon_left_imu'][1][k])},
-                   strokes[k])
+    for full_scale in (probe.full_scale.copy(), np.full_like(probe.full_scale, np.inf)):
+        probe.full_scale = full_scale
+        probe.reset()
+        for k in range(bad_at + 1):
+            f = readings['platform_imu'][0][k] * (1e200 if k == bad_at else 1.0)
+            probe.step(result.t[k], {'platform_imu': (f, readings['platform_imu'][1][k]),
+                                     'pontoon_left_imu': (readings['pontoon_left_imu'][0][k],
+                                                          readings['pontoon_left_imu'][1][k])},
+                       strokes[k])
+        if np.isfinite(full_scale).all():
+            rows = sum(mount == 'platform_imu' for mount, _ in probe.accel_channels)
+            assert probe.fault() is None and probe.out_of_range_readings == rows
     assert probe.fault() is not None
+    filt.full_scale = np.full_like(filt.full_scale, np.inf)
 
     faults = []
     period_ns = int(round(filt.dt * 1e9))
@@ -901,6 +990,9 @@ def test_state_estimator_node_resets_and_never_publishes_a_corrupted_estimate(
                 return getattr(self.real, name)
         logger = Logger(node.get_logger())
         node.get_logger = lambda: logger
+        # Told the IMU's full scale the filter leaves 1e200 out (test_estimator_resets_...);
+        # told none, the reading reaches it and the safety net is what stops it.
+        node.filter.full_scale = np.full_like(node.filter.full_scale, np.inf)
         published = []
         node.odom_pub.publish = published.append
         for k in range(len(result.t)):

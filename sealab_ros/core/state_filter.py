@@ -86,10 +86,15 @@ Noise: ``R`` holds the IMU white noise over its noise bandwidth and the quantisa
 ``LSB^2 / 12`` (``imu_model.imu_covariance``), plus ``accel_model_std`` / ``gyro_model_std``
 (default 0) for what a real IMU has beyond the model; the stroke row ``stroke_noise_std^2``.
 A potentiometer reading at or beyond its range ``stroke_range`` is saturated and not fused
-(like a missing one). The bias states start with the datasheet spread: turn-on bias plus scale
-factor and misalignment acting on gravity. Start-up (``initial``): 'rest' (a run from t = 0:
-at rest, the sea force zero as the sea ramps in) or 'stationary' (the process model's
-stationary covariance, :meth:`stationary_covariance`).
+(like a missing one), and so is an IMU reading beyond its full scale
+(``out_of_range_readings``). The linear rows cannot read a clip: an IMU reading at or beyond
+SATURATION_FRACTION of full scale is fused as a bound (the reading is at least that: a
+censored update, :meth:`_censored_update`), and its channel's next readings, the anti-alias
+filter's output of the clipped element, are left out for the filter's settling time
+(``saturated_readings``). The bias states start with the datasheet spread: turn-on bias plus
+scale factor and misalignment acting on gravity.
+Start-up (``initial``): 'rest' (a run from t = 0: at rest, the sea force zero as the sea ramps
+in) or 'stationary' (the process model's stationary covariance, :meth:`stationary_covariance`).
 
 The filter is ``filterpy.kalman.KalmanFilter``. A missing reading zeroes its row of H (zero
 gain: exactly the update without it) and the step is a prediction for that part; the
@@ -102,6 +107,7 @@ import typing
 
 import numpy as np
 import scipy.linalg
+import scipy.special
 from filterpy.common import van_loan_discretization
 from filterpy.kalman import KalmanFilter
 
@@ -165,6 +171,21 @@ AXES = ('x', 'y', 'z')
 #: Noise density (per sqrt(s)) of the anti-alias states (antialias_states): none is physical,
 #: a floor keeps P positive definite.
 ANTIALIAS_STATE_NOISE = 1e-4
+#: An IMU reading at or beyond SATURATION_FRACTION of its full scale is taken as clipped and
+#: not fused by the linear filter, nor are that channel's readings for the anti-alias filter's
+#: settling time after (antialias_settling_s: all but SATURATION_TAIL of its impulse
+#: response): the sensing element saturates before the filter, so the filtered output of a
+#: clip can peak below full scale and carries it for some samples. A clip is one-sided (a
+#: skid's slam is upward), so fused as linear it biases the mean acceleration the filter
+#: integrates: sealab_cruise's skids clip 2.4 % of the time and read 1-2 m/s^2 low on average.
+#: The unscented filter models the clip (state_ukf) and fuses them.
+SATURATION_FRACTION = 0.9
+SATURATION_TAIL = 0.1
+#: A clipped reading whose censored update would shrink the reading's variance by less than
+#: this fraction tells nothing the prediction does not (its mean is past the clip already).
+CENSORED_MIN_INFORMATION = 1e-6
+#: A reading beyond full scale by more than round-off is none the IMU can give.
+FULL_SCALE_TOLERANCE = 1.0 + 1e-9
 #: Order of the anti-alias filter's moment expansion in the IMU rows (antialias_moments).
 ANTIALIAS_ORDER = 2
 #: Sanity bound of an estimate: a displacement (cabin heave, any heave dof, any stroke) or its
@@ -207,6 +228,23 @@ def group_delay_s(imu):
     from scipy import signal
     w, gd = signal.group_delay(signal.sos2tf(imu.antialias_sos), w=[1e-3], fs=imu.input_rate_hz)
     return float(gd[0]) / imu.input_rate_hz
+
+
+def antialias_settling_s(imu, tail=None):
+    """Time (s) after which an ImuModel's anti-alias filter has let through all but ``tail``
+    (default SATURATION_TAIL) of its impulse response (absolute sum): how long a clipped
+    sample stays in the readings (0 without a filter)."""
+    if imu.antialias_sos is None:
+        return 0.0
+    tail = SATURATION_TAIL if tail is None else tail
+    from scipy import signal
+    fs = imu.input_rate_hz
+    length = int(max(4096, 40 * fs / imu.antialias_hz))
+    impulse = np.zeros(length)
+    impulse[0] = 1.0
+    h = np.abs(signal.sosfilt(imu.antialias_sos, impulse))
+    left = 1.0 - np.cumsum(h) / h.sum()
+    return float(np.argmax(left <= tail) + 1) / fs
 
 
 def antialias_moments(imu, order=ANTIALIAS_ORDER):
@@ -309,6 +347,10 @@ class StateFilter:
     damping grid per damper (:meth:`on_damping_grid`; 0: every damping told taken exactly).
     """
 
+    #: Its IMU rows are linear and cannot read a clip: clipped readings are not fused
+    #: (SATURATION_FRACTION).
+    rejects_saturation = True
+
     def __init__(self, model, dt, sea_force_std, wave_frequency, mounts=None, imu='mems_16g',
                  stroke_noise_std=0.001, stroke_range=None,
                  wave_damping_ratio=DEFAULT_WAVE_DAMPING_RATIO,
@@ -391,6 +433,16 @@ class StateFilter:
         self.antialias_noise = antialias_noise
         self._motion_cache = None
         self._build_channels()
+        #: Full scale of each IMU row (m/s^2, rad/s): a reading beyond it is none this IMU can
+        #: give (not fused, out_of_range_readings); inf fuses whatever comes.
+        self.full_scale = np.array([imu.accel_spec.full_scale] * len(self.accel_channels)
+                                   + [imu.gyro_spec.full_scale] * len(self.gyro_channels))
+        self.saturation_hold = antialias_settling_s(imu) if self.rejects_saturation else 0.0
+        #: Counts kept over resets, for diagnostics: IMU readings fused as clipped (censored,
+        #: SATURATION_FRACTION) or left out within the anti-alias filter's settling time
+        #: after a clip; and readings beyond the full scale, left out.
+        self.saturated_readings = 0
+        self.out_of_range_readings = 0
         self._c_nominal = model.sus_c.copy()
         span = model.sus_c_max - model.sus_c_min
         levels = require_range(_SOURCE, 'damping_levels', damping_levels, low=0.0)
@@ -942,6 +994,7 @@ class StateFilter:
         self.steps = 0
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
+        self._clipped_until = np.full(len(self.full_scale), -math.inf)
 
     @property
     def considered_states(self):
@@ -966,23 +1019,38 @@ class StateFilter:
         self.damping = np.clip(c, self.model.sus_c_min, self.model.sus_c_max)
         self.model_damping = self.on_damping_grid(self.damping)
 
-    def measurement_vector(self, imu=None, strokes=None):
-        """(z, used) from IMU readings {mount: (f (3,), w (3,)) or None} and strokes (n_s,)."""
+    def measurement_vector(self, imu=None, strokes=None, t=None):
+        """(z, used) from IMU readings {mount: (f (3,), w (3,)) or None} and strokes (n_s,).
+
+        An IMU reading beyond ``full_scale`` is not used. With ``rejects_saturation`` one at or
+        beyond SATURATION_FRACTION of it is a clip: not in ``used`` but in ``censored`` (row,
+        value, sign: the reading is at least / at most the value), and its channel's readings
+        are not used until ``saturation_hold`` seconds after it (``t``, s: the step's time;
+        without it only the clipped reading itself)."""
         z = np.zeros(self.dim_z)
         used = np.zeros(self.dim_z, bool)
         imu = imu or {}
+        self.censored = []
         row = 0
-        for mount, axis in self.accel_channels:
+        for mount, axis in self.accel_channels + self.gyro_channels:
             reading = imu.get(mount)
-            if reading is not None and reading[0] is not None:
-                value = float(reading[0][axis]) - (self.gravity if axis == 2 else 0.0)
-                z[row], used[row] = value, math.isfinite(value)
-            row += 1
-        for mount, axis in self.gyro_channels:
-            reading = imu.get(mount)
-            if reading is not None and reading[1] is not None:
-                value = float(reading[1][axis])
-                z[row], used[row] = value, math.isfinite(value)
+            part = None if reading is None else reading[0 if row < self.n_accel_bias else 1]
+            if part is not None:
+                raw = float(part[axis])
+                gravity = self.gravity if axis == 2 and row < self.n_accel_bias else 0.0
+                z[row], used[row] = raw - gravity, math.isfinite(raw)
+                if used[row] and abs(raw) > self.full_scale[row] * FULL_SCALE_TOLERANCE:
+                    used[row] = False
+                    self.out_of_range_readings += 1
+                elif used[row] and self.rejects_saturation:
+                    if abs(raw) >= SATURATION_FRACTION * self.full_scale[row]:
+                        self._clipped_until[row] = (-math.inf if t is None
+                                                    else t + self.saturation_hold)
+                        used[row] = False
+                        self.censored.append((row, z[row], math.copysign(1.0, raw)))
+                    elif t is not None and t <= self._clipped_until[row]:
+                        used[row] = False
+                    self.saturated_readings += int(not used[row])
             row += 1
         if strokes is not None:
             s = np.asarray(strokes, float).reshape(-1)
@@ -1019,25 +1087,52 @@ class StateFilter:
                 self.kf.x[self.slice_aa, 0] += shift
         elif self.antialias_states:
             self._start_antialias()
-        z, used = self.measurement_vector(imu, strokes)
+        z, used = self.measurement_vector(imu, strokes, t)
         self._H, self._D = self._measurement()
         H, offset = self.linearised_measurement(self.state_vector)
         extra = self.bilinear_variance(self.kf.P)
         if self.antialias_states:
             H, offset, extra = self._antialias_readings(H, offset, extra)
         z = np.where(used, z + offset, 0.0)
-        if not used.all():
-            H = H * used[:, None]
         R = self.R + np.diag(extra)
-        self.kf.update(z[:, None], R=R, H=H)
+        self.kf.update(z[:, None], R=R, H=H * used[:, None] if not used.all() else H)
         y = self.kf.y[used, 0]
         S = self.kf.S[np.ix_(used, used)]
+        for row, value, sign in self.censored:
+            self._censored_update(row, value + offset[row], sign, H[row], R[row, row])
         with np.errstate(over='ignore', invalid='ignore'):   # a corrupted step: see fault()
             self.last_nis = float(y @ np.linalg.solve(S, y)) if used.any() else 0.0
         self.last_used = used
         self.t = t
         self.steps += 1
         return self.x
+
+    def _censored_update(self, row, bound, sign, h, r):
+        """Fuse a clipped reading as what it says: the reading of row ``h`` (noise variance
+        ``r``) is at least ``bound`` (``sign`` +1; at most, -1). The state and the reading are
+        jointly Gaussian before it, so conditioning on the truncation moves the mean by
+        ``P h' (E - mu) / s^2`` and shrinks the covariance by ``P h' h P (1 - V / s^2) / s^2``,
+        with ``E``, ``V`` the truncated normal's moments (the Tobit Kalman filter, Allik et
+        al. 2016, IEEE TSP 64(2)). A pseudo-reading ``mu + (E - mu) / (1 - V / s^2)`` of
+        variance ``s^2 / (1 - V / s^2) - h P h'`` gives the same through the filter's own
+        (consider) update."""
+        x, P = self.kf.x[:, 0], self.kf.P
+        mu, spread = float(h @ x), float(h @ P @ h)
+        s2 = spread + r
+        s = math.sqrt(s2)
+        alpha = sign * (bound - mu) / s
+        lam = math.exp(-0.5 * alpha * alpha - 0.5 * math.log(2.0 * math.pi)
+                       - scipy.special.log_ndtr(-alpha))     # inverse Mills ratio
+        learnt = lam * (lam - alpha)                        # 1 - V / s^2, in (0, 1)
+        if not learnt > CENSORED_MIN_INFORMATION:
+            return                        # the prediction is past the clip already
+        H = np.zeros((self.dim_z, self.dim_x))
+        H[row] = h
+        z = np.zeros((self.dim_z, 1))
+        z[row] = mu + sign * s * lam / learnt
+        R = np.eye(self.dim_z)
+        R[row, row] = s2 / learnt - spread
+        self.kf.update(z, R=R, H=H)
 
     # -- the anti-alias states (antialias_states) ---------------------------------------------
 

@@ -172,6 +172,9 @@ class UnscentedStateFilter(sf.StateFilter):
     (as for StateFilter) only the drift force's scale. Other arguments as StateFilter.
     """
 
+    #: Its readings clip as the IMU does (readings): a clipped reading is fused.
+    rejects_saturation = False
+
     def __init__(self, model, dt, sea_force_std, wave_frequency, probe_std, probe_frequency,
                  probe_damping_ratio, **kwargs):
         self.probe_std = np.asarray(probe_std, float).reshape(-1)

@@ -371,6 +371,11 @@ class StateEstimator(SealabNode):
         self.odom_pub.publish(odom)
         self.suspension_pub.publish(suspension)
         self.diagnostics.increment('published')
+        if self.kind != 'heave':
+            # Clipped IMU readings (fused as bounds by the linear filter), and readings beyond
+            # the IMU's full scale (left out).
+            self.diagnostics.set_value('saturated_readings', self.filter.saturated_readings)
+            self.diagnostics.set_value('imu_out_of_range', self.filter.out_of_range_readings)
 
 
 def main(args=None):
