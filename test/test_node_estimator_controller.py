@@ -579,6 +579,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
         assert int(values['rejected']) == 2          # the NaN reading, the bad stroke
         assert int(values['predict_only']) == offline.counts['predict_only'] == 3
         assert int(values['dropped']) == 1           # the lost platform IMU message
+        assert values['saturated_readings'] == values['imu_out_of_range'] == '0'
         assert proc.process.poll() is None
     finally:
         if peer is not None:
