@@ -171,14 +171,15 @@ AXES = ('x', 'y', 'z')
 #: Noise density (per sqrt(s)) of the anti-alias states (antialias_states): none is physical,
 #: a floor keeps P positive definite.
 ANTIALIAS_STATE_NOISE = 1e-4
-#: An IMU reading at or beyond SATURATION_FRACTION of its full scale is taken as clipped and
-#: not fused by the linear filter, nor are that channel's readings for the anti-alias filter's
-#: settling time after (antialias_settling_s: all but SATURATION_TAIL of its impulse
-#: response): the sensing element saturates before the filter, so the filtered output of a
-#: clip can peak below full scale and carries it for some samples. A clip is one-sided (a
-#: skid's slam is upward), so fused as linear it biases the mean acceleration the filter
-#: integrates: sealab_cruise's skids clip 2.4 % of the time and read 1-2 m/s^2 low on average.
-#: The unscented filter models the clip (state_ukf) and fuses them.
+#: An IMU reading at or beyond SATURATION_FRACTION of its full scale is taken as clipped: the
+#: linear filter fuses it as a bound (StateFilter._censored_update), and leaves out that
+#: channel's readings for the anti-alias filter's settling time after (antialias_settling_s:
+#: all but SATURATION_TAIL of its impulse response): the sensing element saturates before the
+#: filter, so the filtered output of a clip can peak below full scale and carries it for some
+#: samples. A clip is one-sided (a skid's slam is upward), so fused as linear it biases the
+#: mean acceleration the filter integrates (sealab_cruise's skids clip 2.4 % of the time and
+#: read 1-2 m/s^2 low on average), and left out it does too (the readings left are the low
+#: ones). The unscented filter models the clip (state_ukf) and fuses them as they are.
 SATURATION_FRACTION = 0.9
 SATURATION_TAIL = 0.1
 #: A clipped reading whose censored update would shrink the reading's variance by less than
@@ -347,8 +348,8 @@ class StateFilter:
     damping grid per damper (:meth:`on_damping_grid`; 0: every damping told taken exactly).
     """
 
-    #: Its IMU rows are linear and cannot read a clip: clipped readings are not fused
-    #: (SATURATION_FRACTION).
+    #: Its IMU rows are linear and cannot read a clip: a clipped reading is fused as a bound,
+    #: the readings after it left out (SATURATION_FRACTION).
     rejects_saturation = True
 
     def __init__(self, model, dt, sea_force_std, wave_frequency, mounts=None, imu='mems_16g',
