@@ -204,8 +204,10 @@ def kill_and_time_report(peer, pid, node, predicate):
     return killed_at, status[0] - killed_at
 
 
-def assert_plant_integrates(peer, killed_at, window=2.0):
-    """Simulated time goes on after a kill: the plant does not wait for the dead node."""
+def assert_plant_integrates(peer, killed_at, run, window=2.0):
+    """Simulated time goes on after a kill: the plant does not wait for the dead node. On a
+    stall the message carries the graph's output: the plant's StallWatcher prints its stacks
+    there after STALL_REPORT_AFTER s without progress."""
     wait_for(lambda: time.monotonic() > killed_at + window, window + 1.0)
     stamps = [s for _, s in peer.truth_between(killed_at, killed_at + window)]
     advanced = stamps[-1] - stamps[0] if stamps else 0.0
@@ -213,10 +215,12 @@ def assert_plant_integrates(peer, killed_at, window=2.0):
     print(f'simulated time advanced {advanced:.2f} s in the {window:g} s after the kill '
           f'({len(stamps)} truth messages best effort, {len(held)} reliable)')
     # Real time; an overloaded machine (load 9 on 2 cores) slows the whole graph, not to this.
+    plant_output = '\n'.join(line for line in run.text().splitlines()
+                             if line.startswith('[vessel_plant]'))
     assert advanced >= 0.2 * window, (
         f'simulated time advanced {advanced:.2f} s in {window:g} s wall after the kill '
         f'({len(stamps)} best-effort and {len(held)} reliable truth messages); the plant\'s '
-        f'last reports: {peer.recent("vessel_plant", 3)}')
+        f'last reports: {peer.recent("vessel_plant", 3)}; its output:\n{plant_output[-6000:]}')
     assert np.all(np.diff(stamps) > 0)
 
 
@@ -243,7 +247,7 @@ def test_killed_nodes_are_reported_fall_back_and_rejoin(tmp_path, peer_and_env, 
         measured['state_estimator'] = delay
         fallback = peer.first_command(killed_at, FALLBACK_DAMPING, timeout=3.0)
         assert fallback is not None, 'the controller did not fall back to passive damping'
-        assert_plant_integrates(peer, killed_at)
+        assert_plant_integrates(peer, killed_at, run)
         new_pid = current_pid(run, 'state_estimator', not_pid=pid)
         assert new_pid is not None, 'the estimator was not started again'
         back = peer.first_status('damper_controller', killed_at,
@@ -258,7 +262,7 @@ def test_killed_nodes_are_reported_fall_back_and_rejoin(tmp_path, peer_and_env, 
             peer, pid, 'vessel_plant',
             lambda s: s[2] == 1 and s[4].get('commands', '').startswith('stale'))
         measured['damper_controller'] = delay
-        assert_plant_integrates(peer, killed_at)
+        assert_plant_integrates(peer, killed_at, run)
         new_pid = current_pid(run, 'damper_controller', not_pid=pid)
         assert new_pid is not None, 'the controller was not started again'
         resumed = peer.first_command(killed_at + 0.5, LAW_DAMPING, REJOIN_TIMEOUT)
@@ -275,7 +279,7 @@ def test_killed_nodes_are_reported_fall_back_and_rejoin(tmp_path, peer_and_env, 
         measured['imu_platform_imu'] = delay
         assert peer.first_command(killed_at + 0.5, LAW_DAMPING, 3.0) is not None, \
             'the estimator on predict-only should still drive the law'
-        assert_plant_integrates(peer, killed_at)
+        assert_plant_integrates(peer, killed_at, run)
         new_pid = current_pid(run, 'imu_platform_imu', not_pid=pid)
         assert new_pid is not None, 'the IMU was not started again'
         # Rejoined: most stamps have their cabin IMU again (while it was dead, none had).

@@ -11,6 +11,8 @@ import os
 from pathlib import Path
 import re
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -392,3 +394,37 @@ def test_sealab_nodes_register_no_middleware_events_unless_asked(make_node):
     assert len(asked.event_handlers) == 1
     plain = make_node().create_publisher(Float64, 'chatter', RELIABLE_QOS)
     assert len(plain.event_handlers) >= 1
+
+
+def test_a_stalled_loop_prints_its_stacks_once_and_says_when_it_goes_again():
+    """StallWatcher (the plant's sim and real-time loop): a loop that beats, stands still for
+    1.5 s and beats again gets one stack dump naming where it stood, then 'going again'; the
+    watcher ends with the process."""
+    import textwrap
+    script = textwrap.dedent('''
+        import time
+        from sealab_ros.nodes.common import StallWatcher, dump_stacks_on_signal
+        dump_stacks_on_signal()
+        watcher = StallWatcher('looper', after=0.5)
+        print(watcher.process.pid, flush=True)
+
+        def stalled_period():
+            time.sleep(1.5)
+        for _ in range(2):
+            for _ in range(30):
+                watcher.beat()
+                time.sleep(0.02)
+            stalled_period()
+        watcher.beat()
+        time.sleep(0.2)
+    ''')
+    proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=30)
+    err = proc.stderr
+    assert proc.returncode == 0, err
+    assert err.count('looper: no progress for 0.5 s; its threads:') == 2, err
+    assert err.count('looper: going again') == 2, err
+    assert err.count('in stalled_period') == 2, err
+    assert 'Traceback' not in err, err
+    watcher_pid = int(proc.stdout.split()[0])
+    assert wait_for(lambda: process_gone(watcher_pid), 5.0), 'the watcher outlived its process'

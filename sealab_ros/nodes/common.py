@@ -604,20 +604,90 @@ def _arm_teardown_watchdog(program, timeout=TEARDOWN_TIMEOUT):
     launcher takes a node ended by SIGTERM as stopped. A node that cannot start the watcher
     (no fork) does without.
     """
+    _, write_fd = _start_watcher(_TEARDOWN_WATCHER, f'{timeout:g}', program,
+                                 str(int(STACK_DUMP_SIGNAL)), f'{STACK_DUMP_PAUSE:g}')
+    if write_fd is None:
+        return
+    # write_fd stays open, never closed here: the process's exit is what closes it.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _start_watcher(script, *args):
+    """(Popen, write fd) of a watcher process ``python -I -S -c script <this pid> args...``
+    whose stdin is a pipe with its only write end here (None, None without fork): this
+    process's exit, or closing the fd, gives the watcher EOF."""
     import subprocess
     read_fd, write_fd = os.pipe()
     try:
-        subprocess.Popen(
-            [sys.executable, '-I', '-S', '-c', _TEARDOWN_WATCHER, str(os.getpid()),
-             f'{timeout:g}', program, str(int(STACK_DUMP_SIGNAL)), f'{STACK_DUMP_PAUSE:g}'],
-            stdin=read_fd, stdout=subprocess.DEVNULL, close_fds=True)
+        process = subprocess.Popen([sys.executable, '-I', '-S', '-c', script, str(os.getpid()),
+                                    *args], stdin=read_fd, stdout=subprocess.DEVNULL,
+                                   close_fds=True)
     except OSError:
         os.close(write_fd)
-        return
+        return None, None
     finally:
         os.close(read_fd)
-    # write_fd stays open, never closed here: the process's exit is what closes it.
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    return process, write_fd
+
+
+#: A loop that must keep going (the plant's in sim and real time) and makes no progress for
+#: STALL_REPORT_AFTER s of wall time has its stacks printed, once per stall (StallWatcher):
+#: in one CI run the plant's real-time loop stood still for 2 s after a peer's SIGKILL, and
+#: nothing said where. Beats are sent at most every STALL_BEAT_INTERVAL s.
+STALL_REPORT_AFTER = 1.0
+STALL_BEAT_INTERVAL = 0.1
+_STALL_WATCHER = '''
+import os, select, sys
+parent, after, program, dump = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+stalled = False
+while True:
+    if select.select([0], [], [], after)[0]:
+        if not os.read(0, 4096):
+            break                                   # the node exited: its end of the pipe closed
+        if stalled:
+            os.write(2, (program + ': going again\\n').encode())
+        stalled = False
+    elif not stalled:
+        os.write(2, (program + ': no progress for ' + sys.argv[2]
+                     + ' s; its threads:\\n').encode())
+        try:
+            os.kill(parent, dump)
+        except OSError:                             # gone meanwhile
+            break
+        stalled = True
+'''
+
+
+class StallWatcher:
+    """Prints a loop's stacks when it stalls. The loop calls :meth:`beat` every iteration; a
+    watcher process sends STACK_DUMP_SIGNAL (faulthandler's C handler, which needs no GIL:
+    :func:`dump_stacks_on_signal`) when no beat came for ``after`` s, once per stall, and
+    says when the loop goes again. The watcher ends when this process does (its stdin is a
+    pipe whose only write end is here). Without fork it does nothing."""
+
+    def __init__(self, program, after=STALL_REPORT_AFTER):
+        self._last = -math.inf
+        self.process, self._fd = _start_watcher(_STALL_WATCHER, f'{after:g}', program,
+                                                str(int(STACK_DUMP_SIGNAL)))
+        if self._fd is not None:
+            os.set_blocking(self._fd, False)
+
+    def beat(self):
+        """The loop made progress (cheap: one write per STALL_BEAT_INTERVAL)."""
+        now = time.monotonic()
+        if self._fd is None or now - self._last < STALL_BEAT_INTERVAL:
+            return
+        self._last = now
+        try:
+            os.write(self._fd, b'.')
+        except (BlockingIOError, BrokenPipeError):   # a full pipe, or the watcher gone
+            pass
+
+    def close(self):
+        """Stop watching (the watcher exits)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 def dump_stacks_on_signal(signum=STACK_DUMP_SIGNAL):

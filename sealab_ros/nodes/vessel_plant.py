@@ -53,7 +53,7 @@ from sealab_ros.core.measured_in import drive_block
 from sealab_ros.core.scenario import TIME_MODES, load_scenario
 from sealab_ros.core.simulate import mount_reading, snapshot
 from sealab_ros.nodes import topics
-from sealab_ros.nodes.common import SealabNode
+from sealab_ros.nodes.common import SealabNode, StallWatcher
 from sealab_ros.nodes.common import (CLOCK_QOS, Diagnostics, ParamSpec, RELIABLE_QOS,
                                      declare_validated_parameters, run_node, wake_executor,
                                      WARN_COUNTERS)
@@ -188,6 +188,7 @@ class VesselPlant(SealabNode):
             f'{self.m} internal steps each, mode {self.mode}')
         self._thread = threading.Thread(target=self._run, name='plant-loop', daemon=True)
         self._stop = threading.Event()
+        self._stall = None          # StallWatcher of the sim and real-time loop
         self._thread.start()
 
     # ------------------------------------------------------------------ callbacks
@@ -300,6 +301,9 @@ class VesselPlant(SealabNode):
                 return  # a stop signal shut rclpy down under a publish: a clean stop
             self.get_logger().error(f'plant loop failed: {error!r}')
             code = 1
+        finally:
+            if self._stall is not None:
+                self._stall.close()
         if not self.finished.done():
             self.finished.set_result(code)
         wake_executor(self)
@@ -379,8 +383,14 @@ class VesselPlant(SealabNode):
         u = np.zeros((self.m + 1, self.model.n_inputs))
         ud = np.zeros_like(u)
         last_eta = np.zeros(n_p)
+        if self.mode in ('sim', 'real'):
+            # Nothing here waits on a peer for long (a wave block comes ahead of time): a
+            # period that does not end within STALL_REPORT_AFTER prints the plant's stacks.
+            self._stall = StallWatcher(self.get_name())
         wall0 = time.monotonic()
         for p in range(self.n_periods):
+            if self._stall is not None:
+                self._stall.beat()
             if self._stop.is_set():
                 return 0
             t_p = p * self.period
