@@ -238,14 +238,19 @@ def antialias_settling_s(imu, tail=None):
     if imu.antialias_sos is None:
         return 0.0
     tail = SATURATION_TAIL if tail is None else tail
+    h = np.abs(_antialias_impulse_response(imu))
+    left = 1.0 - np.cumsum(h) / h.sum()
+    return float(np.argmax(left <= tail) + 1) / imu.input_rate_hz
+
+
+def _antialias_impulse_response(imu):
+    """An ImuModel's anti-alias filter's impulse response at its input rate, long enough to
+    have decayed to round-off."""
     from scipy import signal
-    fs = imu.input_rate_hz
-    length = int(max(4096, 40 * fs / imu.antialias_hz))
+    length = int(max(4096, 40 * imu.input_rate_hz / imu.antialias_hz))
     impulse = np.zeros(length)
     impulse[0] = 1.0
-    h = np.abs(signal.sosfilt(imu.antialias_sos, impulse))
-    left = 1.0 - np.cumsum(h) / h.sum()
-    return float(np.argmax(left <= tail) + 1) / fs
+    return signal.sosfilt(imu.antialias_sos, impulse)
 
 
 def antialias_moments(imu, order=ANTIALIAS_ORDER):
@@ -259,14 +264,8 @@ def antialias_moments(imu, order=ANTIALIAS_ORDER):
     """
     if imu.antialias_sos is None:
         return np.ones(1)
-    from scipy import signal
-    fs = imu.input_rate_hz
-    # Long enough for the impulse response to have decayed to round-off.
-    length = int(max(4096, 40 * fs / imu.antialias_hz))
-    impulse = np.zeros(length)
-    impulse[0] = 1.0
-    h = signal.sosfilt(imu.antialias_sos, impulse)
-    lag = -np.arange(length) / fs
+    h = _antialias_impulse_response(imu)
+    lag = -np.arange(len(h)) / imu.input_rate_hz
     return np.array([float(np.sum(h * lag ** m)) / math.factorial(m)
                      for m in range(order + 1)])
 
@@ -434,6 +433,8 @@ class StateFilter:
         self.antialias_noise = antialias_noise
         self._motion_cache = None
         self._build_channels()
+        self._imu_channels = [(mount, axis, 0 if k < self.n_accel_bias else 1) for k, (
+            mount, axis) in enumerate(self.accel_channels + self.gyro_channels)]
         #: Full scale of each IMU row (m/s^2, rad/s): a reading beyond it is none this IMU can
         #: give (not fused, out_of_range_readings); inf fuses whatever comes.
         self.full_scale = np.array([imu.accel_spec.full_scale] * len(self.accel_channels)
@@ -1032,13 +1033,12 @@ class StateFilter:
         used = np.zeros(self.dim_z, bool)
         imu = imu or {}
         self.censored = []
-        row = 0
-        for mount, axis in self.accel_channels + self.gyro_channels:
+        for row, (mount, axis, sensor) in enumerate(self._imu_channels):
             reading = imu.get(mount)
-            part = None if reading is None else reading[0 if row < self.n_accel_bias else 1]
+            part = None if reading is None else reading[sensor]      # 0 accel, 1 gyro
             if part is not None:
                 raw = float(part[axis])
-                gravity = self.gravity if axis == 2 and row < self.n_accel_bias else 0.0
+                gravity = self.gravity if axis == 2 and sensor == 0 else 0.0
                 z[row], used[row] = raw - gravity, math.isfinite(raw)
                 if used[row] and abs(raw) > self.full_scale[row] * FULL_SCALE_TOLERANCE:
                     used[row] = False
@@ -1052,7 +1052,7 @@ class StateFilter:
                     elif t is not None and t <= self._clipped_until[row]:
                         used[row] = False
                     self.saturated_readings += int(not used[row])
-            row += 1
+        row = len(self._imu_channels)
         if strokes is not None:
             s = np.asarray(strokes, float).reshape(-1)
             if s.shape != (self.n_strokes,):
