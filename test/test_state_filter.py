@@ -197,9 +197,11 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
-    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 137 (dim 20), 0 % of steps in its band; '
-                         'NIS 7.03, 89 % in band: skids lifting off, the absolute heave ~7 mm '
-                         'off and over-confident',
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 88 (dim 20), 0 % of steps in its band '
+                         '(137 before the sea rate roughness was read as noise); NIS 5.48, 74 % '
+                         'in band (7.03, 89 %: the roughness is counted in the rate state as '
+                         'well): skids lifting off, the absolute heave a few mm off and '
+                         'over-confident',
 }
 _ENSEMBLES = {}
 
@@ -642,14 +644,15 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert err < 0.5 * rms
     assert ukf_cost > kf_cost
     # In the default scenario (Hs 0.42 m: contacts dry 49 % of the linear response's time) the
-    # linear filter is the better one by far (30 s, seeds 1-3: 13.2 against 62.2 mm).
+    # linear filter is the better one (30 s, seeds 1-3, after 10 s: 13.2 against 42.7 mm;
+    # 62.2 mm before the UKF read the sea's rate roughness as noise of the contact readings).
     errors = {}
     for kind in ('kf', 'ukf'):
         model, result, out = default_scenario_run(kind, 15.0)
         errors[kind] = out.rms_error(model.dof_index('platform.heave'), 5.0)
     print(f'default scenario, 15 s: heave rms error KF {errors["kf"] * 1e3:.1f} mm, UKF '
           f'{errors["ukf"] * 1e3:.1f} mm')
-    assert errors['kf'] < 0.5 * errors['ukf']
+    assert errors['kf'] < errors['ukf']
 
 
 def default_scenario_run(kind, duration):
@@ -658,11 +661,11 @@ def default_scenario_run(kind, duration):
     return model, result, sf.run_filter_offline(filt, result, sensors)
 
 
-@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s: '
-                   'NEES 87 of dim 20, NIS 7.16 of dim 7), but the absolute heave is off by '
-                   '~6 mm (heave rms error 2.9 mm of 5.1 mm in 6 s, 6.6 of 8.5 in 30 s) with '
-                   'its variance a twentieth of that: the sea under the skids is known only '
-                   'while they are wet')
+@pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s, '
+                   'after 10 s: NEES 76 of dim 20, NIS 5.60 of dim 7), but the absolute heave '
+                   'is off by a few mm (heave rms error 7.3 mm of 5.1 mm in the first 6 s, '
+                   'the sea ramping in; 5.2 mm after 10 s of 30) with its variance far '
+                   'below that: the sea under the skids is known only while they are wet')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
@@ -1116,9 +1119,11 @@ def test_a_filter_whose_innovations_run_away_reports_a_fault():
 
 def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
     """The case that set DIVERGENCE_NIS_RATIO: filter:=ukf on the 0.8 Hz large-heave impact
-    sea tracks for a few seconds, then diverges (NIS ~1e5 at 7.7 s) with its heave still below
-    the absurd bound; fault() says so, so the node resets it and publishes no such estimate."""
-    model, result, filt, sensors, _, _ = scenario_filter('rescue_impact_large_heave', 9.0,
+    sea tracks for a few seconds, drifts off (0.5 m by 9 s) and diverges (the median NIS 6e3
+    at 20.5 s; at 7.7 s before it read the sea's rate roughness as noise) with its heave still
+    below the absurd bound; fault() says so, so the node resets it and publishes no such
+    estimate."""
+    model, result, filt, sensors, _, _ = scenario_filter('rescue_impact_large_heave', 22.0,
                                                          'ukf')
     mounts = filt.mounts
     readings, strokes = sensors.read_record(result)
@@ -1136,3 +1141,93 @@ def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
           f'{reason}')
     assert reason.startswith('diverged: median NIS'), reason
     assert fault_at > 3.0
+
+
+def test_probe_rate_roughness_is_the_rate_a_step_mean_does_not_hold():
+    """probe_sea_model's roughness: the std of u'(t) - (u(t) - u(t - lag)) / lag. Of a wave
+    A sin(w t) it is A w |1 - (1 - exp(-i w lag)) / (i w lag)| / sqrt(2) (the step mean lags
+    by half a step); a fast one with whole periods in a step is all roughness, its rate std
+    a Omega / sqrt(2) (five samples a period, equally spaced phases)."""
+    from sealab_ros.core import state_ukf
+    model = load_scenario('sealab_cruise').model()
+    dt, lag = 0.001, 0.005
+    t = np.arange(0.0, 20.0, dt)
+    slow_w, fast_w, fast_a = 7.0, 2.0 * math.pi * 200.0, 0.002
+    u = np.zeros((len(t), model.n_inputs))
+    ud = np.zeros_like(u)
+    for p in range(model.n_probes):
+        phase = 0.3 * p
+        u[:, p] = 0.1 * np.sin(slow_w * t + phase)
+        ud[:, p] = 0.1 * slow_w * np.cos(slow_w * t + phase)
+    _, _, _, slow = state_ukf.probe_sea_model(model, u, ud, dt, lag)
+    wl = slow_w * lag
+    lagging = abs(1.0 - (1.0 - np.exp(-1j * wl)) / (1j * wl))
+    np.testing.assert_allclose(slow, 0.1 * slow_w * lagging / math.sqrt(2.0), rtol=0.01)
+    assert np.all(slow < 0.02 * 0.1 * slow_w)
+    u[:, :model.n_probes] += fast_a * np.sin(fast_w * t)[:, None]
+    ud[:, :model.n_probes] += fast_a * fast_w * np.cos(fast_w * t)[:, None]
+    std, _, _, rough = state_ukf.probe_sea_model(model, u, ud, dt, lag)
+    np.testing.assert_allclose(rough, np.hypot(fast_a * fast_w / math.sqrt(2.0), slow),
+                               rtol=0.01)
+    with pytest.raises(InputError, match='sea record'):
+        state_ukf.probe_sea_model(model, u[:10], ud[:10], dt, lag)
+
+
+def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
+    """Each skid accelerometer reads its contact's damping times the probe's rate roughness
+    per unit force of the skid; the keels reach the hull z. The noise counts in proportion to
+    the sigma points in which the contact is wet, and the filter is better for it."""
+    from sealab_ros.core import state_ukf
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 20.0,
+                                                                    seed=3)
+    filters = {}
+    for label, options in (('rough', {}), ('exact', {'probe_roughness': 0.0})):
+        filt, _, _ = state_ukf.make_state_filter(
+            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, **options)
+        filters[label] = filt
+    filt = filters['rough']
+    assert np.all(filt.probe_roughness > 2.0)          # m/s, the short waves at 25 m/s
+    damping = model.con_c0 + model.con_c_u * model.reference_speed
+    for row, (mount, axis) in enumerate(filt.accel_channels):
+        kin = model.mounts[mount]
+        vector = (kin.surge_q, kin.sway_q, kin.vertical_q)[axis]
+        for j in range(len(model.contact_names)):
+            per_force = abs(vector @ model.M_inv @ model.con_G[j])
+            expected = per_force * damping[j] * filt.probe_roughness[j]
+            assert filt._rough_gain[row, j] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    skid = [k for k, (m, a) in enumerate(filt.accel_channels) if m == 'skid_front_imu'][0]
+    assert filt._rough_gain[skid, 0] > 30.0            # m/s^2 at the sensing element
+    assert np.all(filt._rough_gain[len(filt.accel_channels):] == 0.0)   # gyros
+    x = np.zeros((2, filt.dim_x))
+    x[1, model.dof_index('skid_front.heave')] = 0.5     # lifted clear of the water
+    x[1, model.dof_index('skid_rear.heave')] = 0.5
+    wet = filt.contacts_wet(x)
+    assert wet[0, :2].all() and not wet[1, :2].any()
+    both = filt.roughness_variance(x, np.array([0.5, 0.5]))
+    np.testing.assert_allclose(both[skid], 0.5 * filt._rough_gain[skid, 0] ** 2)
+    assert filt.roughness_variance(x[1:], np.ones(1))[skid] == 0.0
+    assert not np.any(filters['exact']._rough_gain)
+    with pytest.raises(InputError, match='probe_roughness'):
+        state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt, kind='ukf',
+                                    mounts=mounts, imu=sc.imu_preset, probe_roughness=[1.0, 2.0])
+    with pytest.raises(InputError, match='probe_roughness'):
+        state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt, kind='ukf',
+                                    mounts=mounts, imu=sc.imu_preset, probe_roughness=-1.0)
+    # Over the same run (seed 3, 5 kn, after 8 s) the filter that reads the roughness as
+    # noise is the better one, in the heave, the heave rate and its consistency.
+    cabin = model.dof_index(model.spec.cabin + '.heave')
+    figures = {}
+    for label, f in filters.items():
+        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                    stroke_noise_std=sc.stroke_noise_std,
+                                    stroke_range=(f.stroke_low, f.stroke_high))
+        out = sf.run_filter_offline(f, result, sensors)
+        sel = result.t >= 8.0
+        figures[label] = (out.rms_error(cabin, 8.0), out.rms_error(model.n + cabin, 8.0),
+                          float(out.nees[sel].mean()))
+    print(f'\nsealab 5 kn, 20 s: heave error, rate error, NEES: with the roughness '
+          f'{figures["rough"]}, without {figures["exact"]}')
+    assert figures['rough'][0] < figures['exact'][0]
+    assert figures['rough'][1] < figures['exact'][1]
+    assert figures['rough'][2] < figures['exact'][2]

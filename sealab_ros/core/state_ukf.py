@@ -27,7 +27,13 @@ sample, with ``v`` the sensing element's output, ``(I + T)`` times the specific 
 (the linear rows ``r x`` plus the nonlinear acceleration ``M^-1 Q_nl``) plus bias, clipped
 to the full scale as the IMU model clips it, and the output clipped again as its register
 is. The sensor's white noise goes through the same states (ANTIALIAS_NOISE), coloured as the
-IMU puts it out; R keeps its direct part. The linear filter's moment expansion of the
+IMU puts it out; R keeps its direct part. So does the sea's rate roughness on a wet contact
+(``probe_roughness``, :func:`probe_sea_model`): the plant feels the elevation rate at every
+internal step, the filter one rate per step, and an accelerometer samples the contact's
+damping force at an instant (sealab_cruise: 2.7 m/s of roughness through 1000 N s/m on an
+80 kg skid, 34 m/s^2 at the element); it is noise of the element in proportion to the sigma
+points in which the contact is wet (:meth:`UnscentedStateFilter.roughness_variance`), not a
+motion the filter should follow. The linear filter's moment expansion of the
 anti-alias filter assumes motion smooth over its delay; a skid's slam is not
 (``antialias_states=False`` gives the expansion back).
 Strokes are the linear filter's rows.
@@ -38,9 +44,10 @@ and ``hx`` once per sigma point; here the sigma points are propagated through th
 all at once (NonlinearForces is vectorised over a leading axis, :class:`BatchUnscented
 KalmanFilter`) and the readings of all points computed at once for the update
 (:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). Process noise
-is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: about 1.5 ms per
-5 ms step on sealab_three_wing (59 states with 20 anti-alias states, 119 sigma points) on an
-idle 2-core machine, against 0.14-0.4 ms for the linear filter (36 states).
+is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: about 1.9 ms per
+5 ms step on sealab_three_wing (59 states with 20 anti-alias states, 119 sigma points; 1.65 ms
+without the roughness, whose wet share takes one more contact evaluation) on a 2-core
+machine, 5.3 times the linear filter's 0.35 ms (44 states; ``bench/bench_state_filters.py``).
 """
 import math
 
@@ -65,11 +72,11 @@ UKF_ALPHA = 1.0
 #: ``make_state_filter(kind='auto')`` takes this filter for a vessel whose contacts are dry (or
 #: pull) for more than this fraction of the design sea's linear response
 #: (:func:`lift_off_fraction`): a craft that jumps. Measured (30 s, seeds 1-3, cabin heave rms
-#: error KF / UKF): sealab_cruise at 5 kn, fraction 1.00, 10.6 / 8.3 mm (NIS 4.4 / 7.0 of 7);
+#: error KF / UKF): sealab_cruise at 5 kn, fraction 1.00, 10.6 / 4.5 mm (NIS 4.4 / 5.5 of 7);
 #: the rescue catamaran's contacts lift off for a while but mostly stay wet, and there the UKF
-#: is worse or fails: default 0.49, 13.2 / 62.2 mm; the 0.8 Hz impact sea 0.34, 247 mm / a
-#: diverged UKF; rescue_measured_in 0.86, no UKF at all (its design sea has no linear sea force
-#: to fit the UKF's). At 0.01 (the earlier bound) all four took the UKF.
+#: is worse or fails: default 0.49, 13.2 / 42.7 mm; the 0.8 Hz impact sea 0.34, 247 mm / a
+#: UKF that diverges at 20.5 s; rescue_measured_in 0.86, no UKF at all (its design sea has no
+#: linear sea force to fit the UKF's). At 0.01 (the earlier bound) all four took the UKF.
 LIFT_OFF_FRACTION = 0.95
 #: Corner of the noise colouring the probe elevation, as a multiple of w0: high, the elevation
 #: rate at speed is rough over a filter step.
@@ -112,13 +119,20 @@ def _resonator_covariance(w0, zeta, colour_ratio):
 
 
 def probe_sea_model(model, u, ud, dt, lag, colour_ratio=PROBE_COLOUR_RATIO):
-    """(std (n_probes,), w0, zeta) of the elevation at the probes, fitted to a sea record.
+    """(std (n_probes,), w0, zeta, roughness (n_probes,)) of the elevation at the probes,
+    fitted to a sea record.
 
     What the skids feel over a filter step is the elevation rate ``u'``: at 25 m/s it is rough
     (sealab_cruise: std 3.4 m/s, its 5 ms increments as large). The resonator is fitted to
     the record's ratio ``std(u') / std(u)`` (Rice's frequency) and to the correlation of
     ``u'`` over ``lag`` seconds (the filter step), the model's from its stationary covariance
     ``X`` (Lyapunov) and ``corr(tau) = [expm(A tau) X]_{u'u'} / X_{u'u'}``.
+
+    ``roughness`` is the std of what the rate at an instant has beyond its mean over the step
+    before, ``u'(t) - (u(t) - u(t - lag)) / lag`` (sealab_cruise at 5 and 10 kn: 2.7 m/s, the
+    short waves). The plant integrates it; an accelerometer on a wet contact samples its
+    damping force at an instant, which the filter's one rate per step cannot follow: it is
+    read as noise of those readings (UnscentedStateFilter, ``probe_roughness``).
     """
     from scipy import optimize
     p = model.n_probes
@@ -126,8 +140,12 @@ def probe_sea_model(model, u, ud, dt, lag, colour_ratio=PROBE_COLOUR_RATIO):
     std = elevation.std(axis=0)
     if not np.all(std > 0):
         raise InputError(_SOURCE, 'sea record', 'calm probe', 'every probe must see the sea')
-    rice = float(np.mean(rate.std(axis=0) / std))
     k = max(1, int(round(lag / dt)))
+    if len(elevation) <= 2 * k:
+        raise InputError(_SOURCE, 'sea record', f'{len(elevation)} samples',
+                         f'must be longer than two filter steps ({2 * k + 1} samples or more)')
+    roughness = (rate[k:] - (elevation[k:] - elevation[:-k]) / (k * dt)).std(axis=0)
+    rice = float(np.mean(rate.std(axis=0) / std))
     centred = rate - rate.mean(axis=0)
     corr = float(np.mean(np.sum(centred[k:] * centred[:-k], axis=0)
                          / np.sum(centred * centred, axis=0)))
@@ -140,7 +158,7 @@ def probe_sea_model(model, u, ud, dt, lag, colour_ratio=PROBE_COLOUR_RATIO):
     fit = optimize.least_squares(residual, [math.log(rice), math.log(0.3)],
                                  bounds=([-10.0, math.log(0.01)], [10.0, math.log(5.0)]))
     w0, zeta = (float(v) for v in np.exp(fit.x))
-    return std, w0, zeta
+    return std, w0, zeta, roughness
 
 
 class BatchUnscentedKalmanFilter(UnscentedKalmanFilter):
@@ -192,7 +210,18 @@ class UnscentedStateFilter(sf.StateFilter):
         self.drift_fraction = require_range(_SOURCE, 'drift_fraction',
                                             kwargs.pop('drift_fraction', UKF_DRIFT_FRACTION),
                                             low=0.0)
+        roughness = kwargs.pop('probe_roughness', 0.0)
+        allowed = f'must be one or {model.n_probes} finite values >= 0 (m/s), one per probe'
+        try:
+            self.probe_roughness = np.array(np.broadcast_to(
+                np.asarray(roughness, float), (model.n_probes,)))
+        except (TypeError, ValueError):
+            raise InputError(_SOURCE, 'probe_roughness', roughness, allowed) from None
+        if not np.all(np.isfinite(self.probe_roughness) & (self.probe_roughness >= 0.0)):
+            raise InputError(_SOURCE, 'probe_roughness', roughness, allowed)
+        self._rough_gain = None
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
+        self._rough_gain = self._roughness_gain()
 
     # -- layout: [q, v, u, u', eta (per probe), e, anti-alias, biases, sensor terms] ----------
 
@@ -225,6 +254,45 @@ class UnscentedStateFilter(sf.StateFilter):
             + [f'eta:{pr}' for pr in probes] + [f'e:{d}' for d in labels]
             + [f'aa{k}:{ch}' for ch in channels for k in range(self.aa_order)]
             + list(self.state_names[n_linear:]))
+
+    def _roughness_gain(self):
+        """(n_imu_rows, n_contacts): std of each IMU row's sensing-element reading per wet
+        contact, from the rate roughness at the contact's probe (``probe_roughness``) through
+        the contact's damping (``c_c (H u')``) and the row's specific force per unit contact
+        force (``r M^-1 G_c``; the rates do not jump with a force)."""
+        m = self.model
+        p = m.n_probes
+        gain = np.zeros((self.n_imu_rows, len(m.contact_names)))
+        if not len(m.contact_names) or not np.any(self.probe_roughness > 0.0):
+            return gain
+        damping = m.con_c0 + m.con_c_u * m.reference_speed
+        force_std = damping * np.sqrt((m.con_H[:, :p] ** 2) @ self.probe_roughness ** 2)
+        per_force = m.M_inv @ m.con_G.T                        # (n, n_contacts)
+        for row, (mount, axis) in enumerate(self.accel_channels):
+            kin = m.mounts[mount]
+            gain[row] = np.abs((kin.surge_q, kin.sway_q, kin.vertical_q)[axis] @ per_force) \
+                * force_std
+        return gain
+
+    def contacts_wet(self, X):
+        """(N, n_contacts) whether each contact pushes at states X (a contact that does not
+        lift off always does)."""
+        n, p = self.n, self.model.n_probes
+        u = np.zeros((len(X), self.model.n_inputs))
+        ud = np.zeros_like(u)
+        u[:, :p] = X[:, self.slice_u]
+        ud[:, :p] = X[:, self.slice_ud]
+        _, state = self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping, want_state=True)
+        return (state.contact_force > 0.0) | ~self.model.con_lift_off
+
+    def roughness_variance(self, X, weights):
+        """(n_imu_rows,) variance the rate roughness adds to each row's sensing element at
+        sigma points X (weights: their mean weights): each contact's share by the weight of
+        the points in which it is wet."""
+        if self._rough_gain is None or not np.any(self._rough_gain):
+            return np.zeros(self.n_imu_rows)
+        wet = np.clip(weights @ self.contacts_wet(X), 0.0, 1.0)
+        return (self._rough_gain ** 2) @ wet
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -393,6 +461,7 @@ class UnscentedStateFilter(sf.StateFilter):
                                          dt=self.dt, hx=self._hx, points=points)
         ukf.x = np.zeros(self.dim_x)
         ukf.P = self.prior_covariance()
+        self._rough_var = np.zeros(self.n_imu_rows)
         ukf.R = self.R.copy()
         _, ukf.Q, _ = self.transition(self.dt)
         self.kf = ukf
@@ -413,7 +482,14 @@ class UnscentedStateFilter(sf.StateFilter):
             if not 0.0 < dt <= sf.MAX_STEP:
                 raise InputError(_SOURCE, 't', t, f'must be later than the previous step '
                                  f'{self.t!r} by at most {sf.MAX_STEP:g} s (reset first)')
-            _, ukf.Q, _ = self.transition(dt)
+            _, Q, _ = self.transition(dt)
+            if self.antialias_states and np.any(self._rough_var):
+                # The roughness of the last sample read enters the anti-alias states.
+                Q = Q.copy()
+                aa = self.slice_aa
+                Q[aa, aa] += np.kron(np.diag(self._rough_var),
+                                     np.outer(self.aa_B, self.aa_B))
+            ukf.Q = Q
             ukf.predict(dt=dt)
         else:
             # First call: no prediction, the sigma points of the prior are the update's, their
@@ -429,9 +505,12 @@ class UnscentedStateFilter(sf.StateFilter):
                 # The filtered sensor noise already in the states at the start.
                 ukf.P[aa, aa] += self._antialias_start_noise()
         z, used = self.measurement_vector(imu, strokes)
+        self._rough_var = self.roughness_variance(ukf.sigmas_f, ukf.Wm)
         if used.any():
-            self._update(z[used], self.readings(ukf.sigmas_f)[:, used],
-                         self.R[np.ix_(used, used)])
+            R = self.R.copy()
+            k = np.arange(self.n_imu_rows)
+            R[k, k] += (self.aa_D ** 2 if self.antialias_states else 1.0) * self._rough_var
+            self._update(z[used], self.readings(ukf.sigmas_f)[:, used], R[np.ix_(used, used)])
             y = ukf.y
             with np.errstate(over='ignore', invalid='ignore'):
                 self.last_nis = float(y @ np.linalg.solve(ukf.S, y))
@@ -490,6 +569,7 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
         kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
         kwargs.setdefault('colour_ratio', sea.colour_ratio)
         return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction
-    probe_std, w0, zeta = probe_sea_model(model, u, ud, internal_dt, dt)
+    probe_std, w0, zeta, roughness = probe_sea_model(model, u, ud, internal_dt, dt)
+    kwargs.setdefault('probe_roughness', roughness)
     return (UnscentedStateFilter(model, dt, sea.force_std, sea.frequency, probe_std, w0, zeta,
                                  **kwargs), kind, fraction)
