@@ -587,6 +587,32 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
         proc.cleanup()
 
 
+@pytest.mark.ros
+def test_state_estimator_node_runs_the_unscented_filter_for_a_craft_that_jumps(
+        tmp_path, monkeypatch):
+    """filter:=auto on sealab_cruise, whose skids are dry most of the time in the design
+    sea: the node builds the UKF and says so."""
+    domain = next_domain_id()
+    proc = start_node('state_estimator', {'scenario': 'sealab_cruise', 'filter': 'auto'},
+                      tmp_path, domain)
+    peer = None
+    try:
+        peer = Peer(domain, monkeypatch)
+        peer.watch_diagnostics()
+        status = peer.wait_status('state_estimator', 0.0, lambda s: 'filter' in s[2],
+                                  timeout=WAIT)
+        assert status is not None, f'no diagnostics; node output:\n{proc.text()}'
+        values = status[3]
+        assert values['filter'] == 'ukf'
+        assert float(values['lift_off_fraction']) > 0.95
+        assert 'unscented state filter (59 states)' in proc.text()
+        assert proc.process.poll() is None
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.cleanup()
+
+
 def _imu_msg(stamp_ns, f_z, name):
     from sensor_msgs.msg import Imu
     msg = Imu()

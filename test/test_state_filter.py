@@ -1231,3 +1231,50 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     assert figures['rough'][0] < figures['exact'][0]
     assert figures['rough'][1] < figures['exact'][1]
     assert figures['rough'][2] < figures['exact'][2]
+
+
+def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario():
+    """estimator_settings: filter 'state' unless the scenario's estimator section sets one (a
+    name it does not know stops the run); choose_filter ('auto') takes the UKF for a craft
+    that jumps."""
+    from sealab_ros.core import state_ukf
+    from sealab_ros.core.scenario import ESTIMATOR_FILTERS, estimator_settings
+    for name, expected in (('sealab_cruise', 'ukf'), ('default', 'kf')):
+        sc = load_scenario(name)
+        model = sc.model()
+        assert estimator_settings(sc, model)['filter'] == 'state'
+        _, u, ud, _ = design_sea_record(sc, model)
+        chosen, fraction = state_ukf.choose_filter(model, u, ud, sc.internal_dt)
+        assert chosen == expected
+        assert (fraction > state_ukf.LIFT_OFF_FRACTION) == (expected == 'ukf')
+    for kind in ESTIMATOR_FILTERS:
+        pinned = dataclasses.replace(sc, estimator={'filter': kind})
+        assert estimator_settings(pinned, model)['filter'] == kind
+    with pytest.raises(InputError, match='estimator.filter'):
+        estimator_settings(dataclasses.replace(sc, estimator={'filter': 'kalman'}), model)
+
+
+def test_the_ukf_restarts_mid_run_on_the_stationary_prior():
+    """The node's mid-run restart (HeaveEstimator after a fault or a long gap) calls
+    restart(): the UKF takes the stationary prior there, as the linear filter does, and goes
+    on fusing; its own prior stays the one it was built with."""
+    model, result, filt, sensors, _, _ = scenario_filter('sealab_three_wing', 2.0, 'ukf')
+    readings, strokes = sensors.read_record(result)
+
+    def run(steps):
+        for k in steps:
+            filt.step(result.t[k], {m: (readings[m][0][k], readings[m][1][k])
+                                    for m in filt.mounts}, strokes[k])
+    rest = filt.kf.P.copy()
+    run(range(100))
+    filt.restart()
+    assert filt.initial == 'rest'
+    assert filt.t is None and filt.steps == 0
+    sea = filt.slice_u
+    assert np.all(np.diag(filt.kf.P)[sea] > 10.0 * np.diag(rest)[sea])   # the sea running
+    run(range(100, 300))
+    assert np.all(np.isfinite(filt.state_vector)) and filt.fault() is None
+    filt.reset()
+    np.testing.assert_allclose(filt.kf.P, rest)
+    with pytest.raises(InputError, match='initial'):
+        filt.reset(initial='anywhere')

@@ -317,11 +317,17 @@ def startup_ramp(t, ramp_time):
     return r, r1
 
 
-def estimator_settings(scenario, model):
-    """Which IMUs and suspension the state estimator uses (scenario overrides, else defaults).
+#: The state estimator's filters (nodes/state_estimator.py): 'state' (the linear filter, the
+#: default), 'ukf', 'auto' ('ukf' for a craft that jumps, 'state' otherwise), 'heave'.
+ESTIMATOR_FILTERS = ('auto', 'state', 'ukf', 'heave')
 
-    Defaults: the first IMU mount on the cabin body, the first IMU mount on another body (the
-    unsprung side), and the first suspension.
+
+def estimator_settings(scenario, model):
+    """Which filter, IMUs and suspension the state estimator uses (scenario overrides, else
+    defaults).
+
+    Defaults: filter 'state', the first IMU mount on the cabin body, the first IMU mount on
+    another body (the unsprung side), and the first suspension.
     """
     est = dict(scenario.estimator)
     cabin = model.spec.cabin
@@ -329,11 +335,15 @@ def estimator_settings(scenario, model):
     on_cabin = [m for m in mounts if model.spec.sensor_mounts[m].body == cabin]
     others = [m for m in mounts if model.spec.sensor_mounts[m].body != cabin]
     settings = {
+        'filter': est.get('filter', 'state'),
         'cabin_imu': est.get('cabin_imu', on_cabin[0] if on_cabin else ''),
         'unsprung_imu': est.get('unsprung_imu', others[0] if others else ''),
         'suspension': est.get('suspension', model.suspension_names[0]
                               if model.suspension_names else ''),
     }
+    if settings['filter'] not in ESTIMATOR_FILTERS:
+        raise InputError(scenario.source, 'estimator.filter', settings['filter'],
+                         f'must be one of: {", ".join(ESTIMATOR_FILTERS)}')
     for key in ('cabin_imu', 'unsprung_imu'):
         if settings[key] and settings[key] not in model.mount_names:
             raise InputError(scenario.source, f'estimator.{key}', settings[key],

@@ -454,13 +454,21 @@ class UnscentedStateFilter(sf.StateFilter):
     def _damping_key(self):
         return ()     # the damping is in Q_nl, not in the matrices
 
-    def reset(self):
+    def reset(self, initial=None):
+        """Start again at the mean state with the prior covariance (``initial``: 'rest' or
+        'stationary', default the filter's own), as StateFilter.reset."""
+        if initial is not None and initial not in sf.INITIAL_PRIORS:
+            raise InputError(_SOURCE, 'initial', initial, f'must be one of {sf.INITIAL_PRIORS}')
         points = MerweScaledSigmaPoints(self.dim_x, alpha=UKF_ALPHA, beta=2.0,
                                         kappa=UKF_KAPPA)
         ukf = BatchUnscentedKalmanFilter(self.propagate, dim_x=self.dim_x, dim_z=self.dim_z,
                                          dt=self.dt, hx=self._hx, points=points)
         ukf.x = np.zeros(self.dim_x)
-        ukf.P = self.prior_covariance()
+        chosen, self.initial = self.initial, initial or self.initial
+        try:
+            ukf.P = self.prior_covariance()
+        finally:
+            self.initial = chosen
         self._rough_var = np.zeros(self.n_imu_rows)
         ukf.R = self.R.copy()
         _, ukf.Q, _ = self.transition(self.dt)
@@ -546,6 +554,14 @@ class UnscentedStateFilter(sf.StateFilter):
         return self.kf.x
 
 
+def choose_filter(model, u, ud, internal_dt):
+    """('ukf' or 'kf', lift-off fraction) for a design sea record: the UKF where the linear
+    response has a lift-off contact dry or pulling for more than LIFT_OFF_FRACTION of the
+    time (a craft that jumps)."""
+    fraction = lift_off_fraction(model, u, ud, internal_dt)
+    return ('ukf' if fraction > LIFT_OFF_FRACTION else 'kf'), fraction
+
+
 def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     """The vessel's state filter for a design sea record: 'kf' (StateFilter), 'ukf'
     (UnscentedStateFilter) or 'auto' (the UKF where the linear response of the design sea has
@@ -559,9 +575,9 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     """
     if kind not in ('auto', 'kf', 'ukf'):
         raise InputError(_SOURCE, 'filter', kind, "must be 'auto', 'kf' or 'ukf'")
-    fraction = lift_off_fraction(model, u, ud, internal_dt)
+    chosen, fraction = choose_filter(model, u, ud, internal_dt)
     if kind == 'auto':
-        kind = 'ukf' if fraction > LIFT_OFF_FRACTION else 'kf'
+        kind = chosen
     sea = sf.sea_model_from_record(model, u, ud, internal_dt, step=dt,
                                    accel_noise_std=sf.accel_noise_std(kwargs.get('imu'), dt),
                                    nonlinear=kind == 'kf' and fraction > 0.0)

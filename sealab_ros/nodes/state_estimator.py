@@ -2,7 +2,10 @@
 
     ros2 run sealab_ros state_estimator --ros-args -p scenario:=default [-p filter:=heave]
 
-Three filters (parameter ``filter``):
+Three filters (parameter ``filter``, default the scenario's ``estimator: {filter: ...}`` or
+``state``; ``auto`` takes ``ukf`` for a craft whose contacts are dry most of the time in the
+design sea and ``state`` otherwise, ``state_ukf.choose_filter``; the diagnostics value
+``filter`` says which runs):
 
 * ``state`` (default): :class:`sealab_ros.core.state_filter.StateFilter`
   (``filterpy.kalman.KalmanFilter``), every dof of the
@@ -22,10 +25,11 @@ Three filters (parameter ``filter``):
   model's nonlinear right-hand side (contacts that lift off, end stops, the commanded damping)
   and the sea elevation at each probe as process model; for craft whose skids leave the water
   (the diagnostic ``lift_off_fraction`` is the share of the design sea's linear response with
-  a contact dry). 0.7-1.3 ms per step for sealab_three_wing (39 states, 79 sigma points)
-  against 0.14-0.4 ms for ``state`` (measured offline on the shared CI machine): it fits the
-  5 ms period of a 200 Hz control rate. Not yet consistent on sealab_three_wing (see
-  test_state_filter: its absolute heave is ~10 mm off).
+  a contact dry). About 1.9 ms per step for sealab_three_wing (59 states, 119 sigma points)
+  against 0.35 ms for ``state`` (``bench/bench_state_filters.py``): it fits the 5 ms period
+  of a 200 Hz control rate. Not yet consistent on sealab_three_wing (test_state_filter: its
+  absolute heave is a few mm off at 5 kn, 0.2 m at the shipped 10 kn, where ``state`` is
+  0.35 m off).
 * ``heave``: the older :class:`sealab_ros.core.heave_filter.HeaveFilter`, state
   ``[z_c, v_c, z_u, v_u]`` from two IMUs' vertical specific force and one stroke (no roll
   lever arm: in bow seas its stroke rate is poor), for comparison.
@@ -84,7 +88,7 @@ from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
-from sealab_ros.core.scenario import design_sea_record, estimator_settings
+from sealab_ros.core.scenario import ESTIMATOR_FILTERS, design_sea_record, estimator_settings
 from sealab_ros.nodes import topics
 from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParameterError,
@@ -103,7 +107,7 @@ ACCEL_NOISE_FLOOR = 0.1
 #: Variance reported for what the filter does not estimate (m^2, rad^2, (m/s)^2, (rad/s)^2).
 UNOBSERVED_VARIANCE = 1e6
 COVARIANCE_Z = 14  # [2, 2] of a row-major 6 x 6
-FILTERS = ('state', 'ukf', 'heave')
+FILTERS = ESTIMATOR_FILTERS
 COUNTERS = STANDARD_COUNTERS + tuple(c for c in heave_filter.COUNTERS
                                      if c not in STANDARD_COUNTERS)
 
@@ -120,7 +124,9 @@ def parameter_specs(scenario, model):
     mounts = tuple(model.mount_names) or ('',)
     suspensions = tuple(model.suspension_names) or ('',)
     return [
-        ParamSpec('filter', 'state', 'string', 'which Kalman filter runs', choices=FILTERS),
+        ParamSpec('filter', settings['filter'], 'string',
+                  'which Kalman filter runs (auto: ukf for a craft that jumps, else state)',
+                  choices=FILTERS),
         ParamSpec('accel_model_std', state_filter.DEFAULT_ACCEL_MODEL_STD, 'double',
                   'state filter: unmodelled accelerometer error (added to R)', low=0.0,
                   high=10.0, unit='m/s^2'),
@@ -165,6 +171,12 @@ class StateEstimator(SealabNode):
         period_ns = int(round(self.period * topics.NS_PER_S))
         self.model = model
         self.kind = p['filter']
+        if self.kind != 'heave':
+            # The sea state, not the plant's realisation of it (scenario.design_sea_record).
+            _, u, ud, _ = design_sea_record(scenario, model)
+            if self.kind == 'auto':
+                chosen, _ = state_ukf.choose_filter(model, u, ud, scenario.internal_dt)
+                self.kind = 'ukf' if chosen == 'ukf' else 'state'
         self.diagnostics = Diagnostics(
             self, counters=COUNTERS,
             warn_counters=WARN_COUNTERS + ('predict_only', 'restarts', 'filter_resets'),
@@ -183,8 +195,6 @@ class StateEstimator(SealabNode):
                        f'anchor_std {p["anchor_std"]:g} m')
         else:
             mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
-            # The sea state, not the plant's realisation of it (scenario.design_sea_record).
-            _, u, ud, _ = design_sea_record(scenario, model)
             self.filter, _, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
                 kind='ukf' if self.kind == 'ukf' else 'kf', mounts=mounts,
@@ -206,7 +216,8 @@ class StateEstimator(SealabNode):
             self.commanded = model.sus_c.copy()
             self.create_subscription(JointState, topics.DAMPER_COMMAND, self.on_command,
                                      RELIABLE_QOS)
-            summary = (f'state filter ({self.filter.dim_x} states): IMUs {", ".join(mounts)}, '
+            summary = (f'{"unscented " if self.kind == "ukf" else ""}state filter '
+                       f'({self.filter.dim_x} states): IMUs {", ".join(mounts)}, '
                        f'strokes of {", ".join(model.suspension_names)}, sea force std '
                        f'{np.round(sigma, 1).tolist()}, wave frequency {w0:.3g} rad/s')
         self.estimator = HeaveEstimator(self.filter, period_ns, p['max_wait_periods'],
