@@ -590,11 +590,10 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
 @pytest.mark.ros
 def test_state_estimator_node_runs_the_unscented_filter_for_a_craft_that_jumps(
         tmp_path, monkeypatch):
-    """filter:=auto on sealab_cruise, whose skids are dry most of the time in the design
-    sea: the node builds the UKF and says so."""
+    """filter:=auto (the default) on sealab_cruise, whose skids are dry most of the time in
+    the design sea: the node builds the UKF and says so."""
     domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'sealab_cruise', 'filter': 'auto'},
-                      tmp_path, domain)
+    proc = start_node('state_estimator', {'scenario': 'sealab_cruise'}, tmp_path, domain)
     peer = None
     try:
         peer = Peer(domain, monkeypatch)

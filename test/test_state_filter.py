@@ -1234,7 +1234,7 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
 
 
 def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario():
-    """estimator_settings: filter 'state' unless the scenario's estimator section sets one (a
+    """estimator_settings: filter 'auto' unless the scenario's estimator section pins one (a
     name it does not know stops the run); choose_filter ('auto') takes the UKF for a craft
     that jumps."""
     from sealab_ros.core import state_ukf
@@ -1242,7 +1242,7 @@ def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario(
     for name, expected in (('sealab_cruise', 'ukf'), ('default', 'kf')):
         sc = load_scenario(name)
         model = sc.model()
-        assert estimator_settings(sc, model)['filter'] == 'state'
+        assert estimator_settings(sc, model)['filter'] == 'auto'
         _, u, ud, _ = design_sea_record(sc, model)
         chosen, fraction = state_ukf.choose_filter(model, u, ud, sc.internal_dt)
         assert chosen == expected
@@ -1278,3 +1278,35 @@ def test_the_ukf_restarts_mid_run_on_the_stationary_prior():
     np.testing.assert_allclose(filt.kf.P, rest)
     with pytest.raises(InputError, match='initial'):
         filt.reset(initial='anywhere')
+
+
+def test_the_ukf_told_of_the_sea_ramp_does_not_expect_crests_that_are_not_there():
+    """sealab_cruise as shipped (10 kn), seed 3: the plant's sea ramps in over 5 s. A UKF that
+    takes the full sea's noise from the first step expects lift from crests that are not
+    there yet and rises off the truth, an offset that outlasts the ramp; told of the ramp
+    (sea_ramp_time, as the estimator node is) it does not."""
+    from sealab_ros.core import state_ukf
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_cruise', 15.0,
+                                                                    seed=3)
+    assert sc.ramp_time == 5.0
+    errors = {}
+    for ramp in (0.0, sc.ramp_time):
+        filt, _, _ = state_ukf.make_state_filter(
+            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, sea_ramp_time=ramp)
+        assert filt.sea_ramp_time == ramp
+        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                    stroke_noise_std=sc.stroke_noise_std,
+                                    stroke_range=(filt.stroke_low, filt.stroke_high))
+        out = sf.run_filter_offline(filt, result, sensors)
+        error = result.q[:, 0] - out.x[:, 0]
+        errors[ramp] = (float(np.sqrt(np.mean(error[result.t < 5.0] ** 2))),
+                        float(np.sqrt(np.mean(error[result.t >= 8.0] ** 2))))
+    print(f'\nsealab_cruise 10 kn: hull heave rms error in the ramp / after 8 s: not told '
+          f'{np.round(np.array(errors[0.0]) * 1e3, 1)} mm, told '
+          f'{np.round(np.array(errors[sc.ramp_time]) * 1e3, 1)} mm')
+    assert errors[sc.ramp_time][0] < 0.25 * errors[0.0][0]
+    assert errors[sc.ramp_time][1] < 0.5 * errors[0.0][1]
+    with pytest.raises(InputError, match='sea_ramp_time'):
+        state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt, kind='ukf',
+                                    mounts=mounts, imu=sc.imu_preset, sea_ramp_time=-1.0)

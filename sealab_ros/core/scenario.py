@@ -317,8 +317,8 @@ def startup_ramp(t, ramp_time):
     return r, r1
 
 
-#: The state estimator's filters (nodes/state_estimator.py): 'state' (the linear filter, the
-#: default), 'ukf', 'auto' ('ukf' for a craft that jumps, 'state' otherwise), 'heave'.
+#: The state estimator's filters (nodes/state_estimator.py): 'auto' (the default: 'ukf' for a
+#: craft that jumps, 'state', the linear filter, otherwise), 'state', 'ukf', 'heave'.
 ESTIMATOR_FILTERS = ('auto', 'state', 'ukf', 'heave')
 
 
@@ -326,7 +326,7 @@ def estimator_settings(scenario, model):
     """Which filter, IMUs and suspension the state estimator uses (scenario overrides, else
     defaults).
 
-    Defaults: filter 'state', the first IMU mount on the cabin body, the first IMU mount on
+    Defaults: filter 'auto', the first IMU mount on the cabin body, the first IMU mount on
     another body (the unsprung side), and the first suspension.
     """
     est = dict(scenario.estimator)
@@ -335,7 +335,7 @@ def estimator_settings(scenario, model):
     on_cabin = [m for m in mounts if model.spec.sensor_mounts[m].body == cabin]
     others = [m for m in mounts if model.spec.sensor_mounts[m].body != cabin]
     settings = {
-        'filter': est.get('filter', 'state'),
+        'filter': est.get('filter', 'auto'),
         'cabin_imu': est.get('cabin_imu', on_cabin[0] if on_cabin else ''),
         'unsprung_imu': est.get('unsprung_imu', others[0] if others else ''),
         'suspension': est.get('suspension', model.suspension_names[0]

@@ -187,7 +187,13 @@ class UnscentedStateFilter(sf.StateFilter):
 
     ``probe_std`` (n_probes,), ``probe_frequency`` (rad/s) and ``probe_damping_ratio`` set the
     sea-elevation model (:func:`probe_sea_model`); ``sea_force_std`` and ``wave_frequency``
-    (as for StateFilter) only the drift force's scale. Other arguments as StateFilter.
+    (as for StateFilter) only the drift force's scale. ``probe_roughness`` (m/s, one or one per
+    probe) is the rate roughness read as noise of a wet contact's readings. ``sea_ramp_time``
+    (s): the scenario's start-up ramp, in which the sea's noise is the full sea's times the
+    ramp squared (a filter that takes the full sea from the first step while the plant's
+    ramps in expects lift from crests that are not there: sealab_cruise at 10 kn, seed 3, 20
+    s, the hull heave 128 mm rms off in the ramp and 232 mm after 10 s, against 12 and 84 mm
+    told of it). Other arguments as StateFilter.
     """
 
     #: Its readings clip as the IMU does (readings): a clipped reading is fused.
@@ -210,6 +216,9 @@ class UnscentedStateFilter(sf.StateFilter):
         self.drift_fraction = require_range(_SOURCE, 'drift_fraction',
                                             kwargs.pop('drift_fraction', UKF_DRIFT_FRACTION),
                                             low=0.0)
+        self.sea_ramp_time = require_range(_SOURCE, 'sea_ramp_time',
+                                           kwargs.pop('sea_ramp_time', 0.0), low=0.0,
+                                           high=3600.0, unit='s')
         roughness = kwargs.pop('probe_roughness', 0.0)
         allowed = f'must be one or {model.n_probes} finite values >= 0 (m/s), one per probe'
         try:
@@ -451,6 +460,17 @@ class UnscentedStateFilter(sf.StateFilter):
             return F, 0.5 * (Q + Q.T), None
         return self._cached(self._transition_cache, ('lin', round(float(dt), 12)), build)
 
+    def _sea_noise(self, dt):
+        """The part of the transition's Q that the probes' sea noise makes (van Loan with
+        only that input)."""
+        def build():
+            A, G, _, _ = self.continuous_matrices()
+            only = np.zeros_like(G)
+            only[self.slice_eta, self.slice_eta] = G[self.slice_eta, self.slice_eta]
+            _, Q = van_loan_discretization(A, only, dt)
+            return 0.5 * (Q + Q.T)
+        return self._cached(self._transition_cache, ('sea', round(float(dt), 12)), build)
+
     def _damping_key(self):
         return ()     # the damping is in Q_nl, not in the matrices
 
@@ -491,6 +511,12 @@ class UnscentedStateFilter(sf.StateFilter):
                 raise InputError(_SOURCE, 't', t, f'must be later than the previous step '
                                  f'{self.t!r} by at most {sf.MAX_STEP:g} s (reset first)')
             _, Q, _ = self.transition(dt)
+            if t < self.sea_ramp_time:
+                # The sea ramps in (the scenario's start-up ramp): its noise as the ramp's
+                # square at the step.
+                from sealab_ros.core.scenario import startup_ramp
+                ramp = float(startup_ramp(np.array([t]), self.sea_ramp_time)[0][0])
+                Q = Q - (1.0 - ramp * ramp) * self._sea_noise(dt)
             if self.antialias_states and np.any(self._rough_var):
                 # The roughness of the last sample read enters the anti-alias states.
                 Q = Q.copy()
@@ -562,7 +588,7 @@ def choose_filter(model, u, ud, internal_dt):
     return ('ukf' if fraction > LIFT_OFF_FRACTION else 'kf'), fraction
 
 
-def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
+def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', sea_ramp_time=0.0, **kwargs):
     """The vessel's state filter for a design sea record: 'kf' (StateFilter), 'ukf'
     (UnscentedStateFilter) or 'auto' (the UKF where the linear response of the design sea has
     a lift-off contact dry or pulling for more than LIFT_OFF_FRACTION of the time).
@@ -570,6 +596,9 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
     The linear filter's sea model is fitted to the sea force, or, where any contact lifts
     off, to the linear model's residual along the core's nonlinear response
     (``state_filter.linear_model_residual``).
+
+    ``sea_ramp_time``: the scenario's start-up ramp (s, from t = 0), which the UKF's sea noise
+    follows (UnscentedStateFilter); the linear filter is not told of it.
 
     Returns (filter, kind chosen, lift-off fraction).
     """
@@ -587,5 +616,6 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', **kwargs):
         return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction
     probe_std, w0, zeta, roughness = probe_sea_model(model, u, ud, internal_dt, dt)
     kwargs.setdefault('probe_roughness', roughness)
+    kwargs.setdefault('sea_ramp_time', sea_ramp_time)
     return (UnscentedStateFilter(model, dt, sea.force_std, sea.frequency, probe_std, w0, zeta,
                                  **kwargs), kind, fraction)

@@ -3,11 +3,11 @@
     ros2 run sealab_ros state_estimator --ros-args -p scenario:=default [-p filter:=heave]
 
 Three filters (parameter ``filter``, default the scenario's ``estimator: {filter: ...}`` or
-``state``; ``auto`` takes ``ukf`` for a craft whose contacts are dry most of the time in the
-design sea and ``state`` otherwise, ``state_ukf.choose_filter``; the diagnostics value
-``filter`` says which runs):
+``auto``: ``ukf`` for a craft whose contacts are dry most of the time in the design sea,
+``state`` otherwise, ``state_ukf.choose_filter``; the diagnostics value ``filter`` says which
+runs):
 
-* ``state`` (default): :class:`sealab_ros.core.state_filter.StateFilter`
+* ``state``: :class:`sealab_ros.core.state_filter.StateFilter`
   (``filterpy.kalman.KalmanFilter``), every dof of the
   vessel model (cabin heave, roll/pitch, the unsprung bodies), their rates, the sea force and
   the IMU biases, with the vessel model itself as process model and the roll/pitch lever arms
@@ -27,9 +27,11 @@ design sea and ``state`` otherwise, ``state_ukf.choose_filter``; the diagnostics
   (the diagnostic ``lift_off_fraction`` is the share of the design sea's linear response with
   a contact dry). About 1.9 ms per step for sealab_three_wing (59 states, 119 sigma points)
   against 0.35 ms for ``state`` (``bench/bench_state_filters.py``): it fits the 5 ms period
-  of a 200 Hz control rate. Not yet consistent on sealab_three_wing (test_state_filter: its
-  absolute heave is a few mm off at 5 kn, 0.2 m at the shipped 10 kn, where ``state`` is
-  0.35 m off).
+  of a 200 Hz control rate. Its sea noise follows the scenario's start-up ramp
+  (``sea_ramp_time``). Not yet consistent on sealab_three_wing (test_state_filter: its
+  absolute heave is a few mm off at 5 kn); in the shipped 10 kn graph (25 s, after 10 s) its
+  hull heave is 92 mm rms off and its rate 41 mm/s, against 138 mm and 125 mm/s for
+  ``state``.
 * ``heave``: the older :class:`sealab_ros.core.heave_filter.HeaveFilter`, state
   ``[z_c, v_c, z_u, v_u]`` from two IMUs' vertical specific force and one stroke (no roll
   lever arm: in bow seas its stroke rate is poor), for comparison.
@@ -198,6 +200,7 @@ class StateEstimator(SealabNode):
             self.filter, _, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
                 kind='ukf' if self.kind == 'ukf' else 'kf', mounts=mounts,
+                sea_ramp_time=scenario.ramp_time,
                 imu=scenario.imu_preset, stroke_noise_std=p['stroke_noise_std'],
                 accel_model_std=p['accel_model_std'], gyro_model_std=p['gyro_model_std'])
             sigma, w0 = self.filter.sea_force_std, self.filter.wave_frequency
