@@ -59,6 +59,7 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unsce
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core.errors import InputError, require_range
 from sealab_ros.core.integrators import Integrator, foh_discretisation
+from sealab_ros.core.scenario import startup_ramp
 
 _SOURCE = 'UnscentedStateFilter'
 #: Longest sub-step (s) of the process model. One 5 ms ETD2RK step from the true state of
@@ -228,7 +229,6 @@ class UnscentedStateFilter(sf.StateFilter):
             raise InputError(_SOURCE, 'probe_roughness', roughness, allowed) from None
         if not np.all(np.isfinite(self.probe_roughness) & (self.probe_roughness >= 0.0)):
             raise InputError(_SOURCE, 'probe_roughness', roughness, allowed)
-        self._rough_gain = None
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
         self._rough_gain = self._roughness_gain()
 
@@ -286,19 +286,14 @@ class UnscentedStateFilter(sf.StateFilter):
     def contacts_wet(self, X):
         """(N, n_contacts) whether each contact pushes at states X (a contact that does not
         lift off always does)."""
-        n, p = self.n, self.model.n_probes
-        u = np.zeros((len(X), self.model.n_inputs))
-        ud = np.zeros_like(u)
-        u[:, :p] = X[:, self.slice_u]
-        ud[:, :p] = X[:, self.slice_ud]
-        _, state = self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping, want_state=True)
+        _, state = self.nonlinear_force(X, want_state=True)
         return (state.contact_force > 0.0) | ~self.model.con_lift_off
 
     def roughness_variance(self, X, weights):
         """(n_imu_rows,) variance the rate roughness adds to each row's sensing element at
         sigma points X (weights: their mean weights): each contact's share by the weight of
         the points in which it is wet."""
-        if self._rough_gain is None or not np.any(self._rough_gain):
+        if not np.any(self._rough_gain):
             return np.zeros(self.n_imu_rows)
         wet = np.clip(weights @ self.contacts_wet(X), 0.0, 1.0)
         return (self._rough_gain ** 2) @ wet
@@ -362,14 +357,16 @@ class UnscentedStateFilter(sf.StateFilter):
             return Phi, Bd0 + Bd1, Bd1
         return self._cached(self._transition_cache, ('sub', round(h, 12)), build)
 
-    def nonlinear_force(self, X):
-        """Q_nl (N, n) of the core model at states X (N, dim_x), at the damping in force."""
+    def nonlinear_force(self, X, want_state=False):
+        """Q_nl (N, n) of the core model at states X (N, dim_x), at the damping in force
+        (with ``want_state``, and the elements' ElementState)."""
         n, p = self.n, self.model.n_probes
         u = np.zeros((len(X), self.model.n_inputs))
         ud = np.zeros_like(u)
         u[:, :p] = X[:, self.slice_u]
         ud[:, :p] = X[:, self.slice_ud]
-        return self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping)
+        return self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping,
+                              want_state=want_state)
 
     def propagate(self, X, dt):
         """States X (N, dim_x) after dt seconds of the core model (ETD2RK sub-steps), the
@@ -514,7 +511,6 @@ class UnscentedStateFilter(sf.StateFilter):
             if t < self.sea_ramp_time:
                 # The sea ramps in (the scenario's start-up ramp): its noise as the ramp's
                 # square at the step.
-                from sealab_ros.core.scenario import startup_ramp
                 ramp = float(startup_ramp(np.array([t]), self.sea_ramp_time)[0][0])
                 Q = Q - (1.0 - ramp * ramp) * self._sea_noise(dt)
             if self.antialias_states and np.any(self._rough_var):

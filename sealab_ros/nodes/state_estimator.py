@@ -173,19 +173,12 @@ class StateEstimator(SealabNode):
         period_ns = int(round(self.period * topics.NS_PER_S))
         self.model = model
         self.kind = p['filter']
-        if self.kind != 'heave':
-            # The sea state, not the plant's realisation of it (scenario.design_sea_record).
-            _, u, ud, _ = design_sea_record(scenario, model)
-            if self.kind == 'auto':
-                chosen, _ = state_ukf.choose_filter(model, u, ud, scenario.internal_dt)
-                self.kind = 'ukf' if chosen == 'ukf' else 'state'
         self.diagnostics = Diagnostics(
             self, counters=COUNTERS,
             warn_counters=WARN_COUNTERS + ('predict_only', 'restarts', 'filter_resets'),
             rate_counter='published')
         self._faults_logged = 0
         self.diagnostics.set_value('scenario', scenario.name)
-        self.diagnostics.set_value('filter', self.kind)
         if self.kind == 'heave':
             for key in ('cabin_imu', 'unsprung_imu', 'suspension', 'accel_noise', 'anchor_std'):
                 self.diagnostics.set_value(key, p[key])
@@ -197,12 +190,15 @@ class StateEstimator(SealabNode):
                        f'anchor_std {p["anchor_std"]:g} m')
         else:
             mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
-            self.filter, _, lift_off = state_ukf.make_state_filter(
+            # The sea state, not the plant's realisation of it (scenario.design_sea_record).
+            _, u, ud, _ = design_sea_record(scenario, model)
+            self.filter, chosen, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
-                kind='ukf' if self.kind == 'ukf' else 'kf', mounts=mounts,
+                kind={'state': 'kf'}.get(self.kind, self.kind), mounts=mounts,
                 sea_ramp_time=scenario.ramp_time,
                 imu=scenario.imu_preset, stroke_noise_std=p['stroke_noise_std'],
                 accel_model_std=p['accel_model_std'], gyro_model_std=p['gyro_model_std'])
+            self.kind = 'ukf' if chosen == 'ukf' else 'state'     # what 'auto' chose
             sigma, w0 = self.filter.sea_force_std, self.filter.wave_frequency
             self.diagnostics.set_value('lift_off_fraction', round(lift_off, 4))
             imu_inputs = {m: m for m in mounts}
@@ -223,6 +219,7 @@ class StateEstimator(SealabNode):
                        f'({self.filter.dim_x} states): IMUs {", ".join(mounts)}, '
                        f'strokes of {", ".join(model.suspension_names)}, sea force std '
                        f'{np.round(sigma, 1).tolist()}, wave frequency {w0:.3g} rad/s')
+        self.diagnostics.set_value('filter', self.kind)
         self.estimator = HeaveEstimator(self.filter, period_ns, p['max_wait_periods'],
                                         on_count=self._on_count, on_fault=self._on_fault)
         self.odom_pub = self.create_publisher(Odometry, topics.ESTIMATE_ODOM, RELIABLE_QOS)
