@@ -374,12 +374,7 @@ def _channel(bag, topic):
 
 
 def _decode_raw(bag, state):
-    from mcap_ros2.decoder import DecoderFactory
-    channel = _channel(bag, state.topic)
-    decode = DecoderFactory().decoder_for(channel.message_encoding,
-                                          bag._schemas.get(channel.schema_id))
-    if decode is None:
-        return None
+    decode = bag.decoder(state.topic)    # a schema it cannot parse or decode is refused
     state.messages.sort(key=lambda m: m[0])
     out = []
     for log_time, data in state.messages:

@@ -216,3 +216,21 @@ def test_chunk_with_a_wrong_crc_is_refused(small_bag, tmp_path):
     with pytest.raises(InputError, match='crc|CRC'):
         for _ in bag.raw_messages():
             pass
+
+
+def test_a_schema_that_is_not_utf8_is_refused_by_every_reader(small_bag, tmp_path):
+    """A flipped bit in a schema's text (the summary's copy, as a fuzz case once hit) makes it
+    undecodable UTF-8: the report's fast column reader refuses it as the bag reader does,
+    with no UnicodeDecodeError escaping."""
+    data = bytearray(open(small_bag, 'rb').read())
+    marker = b'# This message is used to send diagnostic information'
+    where = [i for i in range(len(data)) if data.startswith(marker, i)]
+    assert where, 'the small bag has its diagnostics schema in plain text'
+    for i in where:
+        data[i + 2] = 0xbd
+    damaged = tmp_path / 'schema.mcap'
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(InputError, match='schema'):
+        report.load_run(str(damaged))
+    with pytest.raises(InputError, match='schema'):
+        open_bag(str(damaged)).decoder('/diagnostics')

@@ -357,26 +357,33 @@ class Bag:
                     continue
                 yield channel.topic, record.log_time, record.publish_time, record.data
 
+    def decoder(self, topic, factory=None):
+        """The mcap_ros2 decoder of one topic's messages; a schema it cannot parse (a
+        damaged one: bad UTF-8, a broken definition) or decode is refused."""
+        if factory is None:
+            from mcap_ros2.decoder import DecoderFactory
+            factory = DecoderFactory()
+        channel = next(c for c in self._channels.values() if c.topic == topic)
+        try:
+            decode = factory.decoder_for(channel.message_encoding,
+                                         self._schemas.get(channel.schema_id))
+        except Exception as exc:  # noqa: BLE001 - mcap_ros2's parse errors of any kind
+            _refuse(self.path, f'topic {topic} schema', channel.schema_id,
+                    f'cannot be parsed ({type(exc).__name__}: {str(exc)[:100]})')
+        if decode is None:
+            _refuse(self.path, f'topic {topic} schema', channel.schema_id,
+                    'cannot be decoded (needs a ros2msg schema and cdr messages)')
+        return decode
+
     def messages(self, topics=None):
         """Yield ``(topic, log_time_ns, publish_time_ns, message)`` decoded with mcap_ros2."""
         from mcap_ros2.decoder import DecoderFactory
         factory = DecoderFactory()
-        by_topic = {c.topic: c for c in self._channels.values()}
         decoders = {}
         for topic, log_time, publish_time, data in self.raw_messages(topics):
             decode = decoders.get(topic)
             if decode is None:
-                channel = by_topic[topic]
-                try:
-                    decode = factory.decoder_for(channel.message_encoding,
-                                                 self._schemas.get(channel.schema_id))
-                except Exception as exc:  # noqa: BLE001 - mcap_ros2's parse errors of any kind
-                    _refuse(self.path, f'topic {topic} schema', channel.schema_id,
-                            f'cannot be parsed ({type(exc).__name__}: {str(exc)[:100]})')
-                if decode is None:
-                    _refuse(self.path, f'topic {topic} schema', channel.schema_id,
-                            'cannot be decoded (needs a ros2msg schema and cdr messages)')
-                decoders[topic] = decode
+                decode = decoders[topic] = self.decoder(topic, factory)
             try:
                 msg = decode(data)
             except Exception as exc:
