@@ -851,6 +851,14 @@ def load_run(path, namespace=None, label=None):
                     break
     diagnostics = _diagnostics_topic(bag)
     cols = read_columns(bag, list(wanted), wanted, raw=[diagnostics] if diagnostics else [])
+    for topic, kind in kinds.items():
+        # The joint arrays are optional (_joint); the scalars read below are not. A type name
+        # that matches over a definition that lacks them is a damaged or foreign schema.
+        missing = [] if kind == 'joint' else sorted(wanted[topic] - set(cols[topic]))
+        if missing:
+            raise InputError(path, f'topic {topic} field', missing[0],
+                             f'must be in its messages ({bag.topics[topic].msgtype}): the '
+                             f'schema in the bag lacks it (a damaged or foreign definition)')
 
     run_bodies, run_accel = {}, {}
     for body in bodies:

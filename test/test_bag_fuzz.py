@@ -218,19 +218,39 @@ def test_chunk_with_a_wrong_crc_is_refused(small_bag, tmp_path):
             pass
 
 
+def damage_schema_text(small_bag, path, marker, offset, byte):
+    """A copy of the small bag with ``byte`` written ``offset`` bytes after every copy of
+    ``marker`` (a schema's text: in the data section and in the summary)."""
+    data = bytearray(open(small_bag, 'rb').read())
+    where = [i for i in range(len(data)) if data.startswith(marker, i)]
+    assert where, f'the small bag has {marker!r} in plain text'
+    for i in where:
+        data[i + offset] = byte
+    path.write_bytes(bytes(data))
+    return str(path)
+
+
 def test_a_schema_that_is_not_utf8_is_refused_by_every_reader(small_bag, tmp_path):
     """A flipped bit in a schema's text (the summary's copy, as a fuzz case once hit) makes it
     undecodable UTF-8: the report's fast column reader refuses it as the bag reader does,
     with no UnicodeDecodeError escaping."""
-    data = bytearray(open(small_bag, 'rb').read())
-    marker = b'# This message is used to send diagnostic information'
-    where = [i for i in range(len(data)) if data.startswith(marker, i)]
-    assert where, 'the small bag has its diagnostics schema in plain text'
-    for i in where:
-        data[i + 2] = 0xbd
-    damaged = tmp_path / 'schema.mcap'
-    damaged.write_bytes(bytes(data))
+    damaged = damage_schema_text(small_bag, tmp_path / 'schema.mcap',
+                                 b'# This message is used to send diagnostic information', 2,
+                                 0xbd)
     with pytest.raises(InputError, match='schema'):
-        report.load_run(str(damaged))
+        report.load_run(damaged)
     with pytest.raises(InputError, match='schema'):
-        open_bag(str(damaged)).decoder('/diagnostics')
+        open_bag(damaged).decoder('/diagnostics')
+
+
+def test_a_schema_that_lacks_a_field_the_report_reads_is_refused(small_bag, tmp_path):
+    """A flipped bit in a field's name (pose.pose.position.z read as .q, as a fuzz case hit)
+    leaves a schema that parses and decodes under the right type name: the report names the
+    topic and the field instead of a KeyError."""
+    damaged = damage_schema_text(small_bag, tmp_path / 'field.mcap',
+                                 b'float64 y\nfloat64 z\n', len('float64 y\nfloat64 '), ord('q'))
+    bag = open_bag(damaged)
+    odom = bag.columns('/plant/platform/odom')
+    assert 'pose.pose.position.q' in odom and 'pose.pose.position.z' not in odom
+    with pytest.raises(InputError, match=r'/plant/\w+/odom field.*pose\.pose\.position\.z'):
+        report.load_run(damaged)
