@@ -1,12 +1,16 @@
 """Fuzz of the bag reader and the report's bag loading on mutated MCAP files, bounded in time.
 
 A small bag of the default scenario's topics (several zstd chunks) is mutated by bit flips,
-truncation, chunk corruption, zeroed and duplicated ranges, seeded so a failure can be
-replayed. Each mutant must be read or refused with InputError, by open_bag (strict and
-allow_truncated), by every topic's columns and decoded messages, and by what `sealab report`
-runs (report.load_run; and report.main, the command itself, on refused mutants: it must answer
-2 with one error line, never a traceback). A case that takes longer than CASE_TIMEOUT is a
-hang.
+truncation, chunk corruption, zeroed and duplicated ranges. The mutations are seeded, but the
+bag they mutate is not the same bytes from run to run (rclpy's CDR serializer leaves its
+alignment padding uninitialised, and the run record holds its creation time), so a failure
+names the mutant's file, which it leaves in place, as well as its case number
+(SEALAB_FUZZ_SECONDS and SEALAB_FUZZ_SEED run a longer or another hunt).
+
+Each mutant must be read or refused with InputError, by open_bag (strict and allow_truncated),
+by every topic's columns and decoded messages, and by what `sealab report` runs
+(report.load_run; and report.main, the command itself, on refused mutants: it must answer 2
+with one error line, never a traceback). A case that takes longer than CASE_TIMEOUT is a hang.
 """
 import math
 import os
@@ -183,9 +187,10 @@ def test_mutated_bags_are_read_or_refused_clearly(small_bag, tmp_path, capsys):
                     assert code == 2 and 'sealab report: error: ' in err, (code, err)
                     assert 'Traceback' not in err
             except CaseTimeout:
-                pytest.fail(f'case {case} ({kind}, seed {SEED}) hung for {CASE_TIMEOUT} s')
+                pytest.fail(f'case {case} ({kind}, seed {SEED}, kept as {path}) hung for '
+                            f'{CASE_TIMEOUT} s')
             except Exception as error:   # noqa: BLE001 - the point: nothing else may escape
-                raise AssertionError(f'case {case} ({kind}, seed {SEED}): '
+                raise AssertionError(f'case {case} ({kind}, seed {SEED}, kept as {path}): '
                                      f'{type(error).__name__}: {error}') from error
             finally:
                 signal.setitimer(signal.ITIMER_REAL, 0)
