@@ -73,6 +73,11 @@ def imu_sequences(n, period_ns):
     return seq
 
 
+def probe(harness, node, key):
+    """A node's live diagnostics figure as the harness last heard it (0 before)."""
+    return int(harness.diagnostics.get(f'{node}: counters', {}).get(key, 0))
+
+
 class Harness:
     """IMUs, sea and controller in one in-test node."""
 
@@ -184,6 +189,12 @@ def test_estimator_feeds_the_driven_plant(tmp_path, monkeypatch):
         # Both directions matched (a writer can see a reader before the reader sees it).
         assert wait_for(lambda: harness.drive_sub.get_publisher_count() > 0, WAIT)
         assert wait_for(lambda: 'displacement_estimator: counters' in harness.diagnostics, WAIT)
+        # The plant's reader matched at both ends of plant/drive (volatile: a burst sent
+        # before the match never reaches it, and the plant then holds the drive at zero).
+        assert wait_for(lambda: probe(harness, 'displacement_estimator', 'subscribers') >= 2,
+                        WAIT), harness.diagnostics
+        assert wait_for(lambda: probe(harness, 'vessel_plant', 'drive_publishers') >= 1,
+                        WAIT), harness.diagnostics
         end_ns = (n - 1) * period_ns
         longest = max(len(s[0]) for s in sequences.values())
         for start in range(0, longest, CHUNK):

@@ -428,3 +428,18 @@ def test_a_stalled_loop_prints_its_stacks_once_and_says_when_it_goes_again():
     assert 'Traceback' not in err, err
     watcher_pid = int(proc.stdout.split()[0])
     assert wait_for(lambda: process_gone(watcher_pid), 5.0), 'the watcher outlived its process'
+
+
+def test_a_diagnostics_probe_is_read_at_each_report(make_node):
+    """set_probe reports what its callable returns when the status is built, not when set."""
+    from sealab_ros.nodes.common import Diagnostics
+    node = make_node()
+    diag = Diagnostics(node)
+    live = [0]
+    diag.set_probe('subscribers', lambda: live[0])
+    diag.set_value('fixed', 'a')
+    values = {kv.key: kv.value for kv in diag.status().values}
+    assert (values['subscribers'], values['fixed']) == ('0', 'a')
+    live[0] = 2
+    values = {kv.key: kv.value for kv in diag.status().values}
+    assert values['subscribers'] == '2'

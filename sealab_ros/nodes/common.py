@@ -741,6 +741,7 @@ class Diagnostics:
         self._lock = threading.Lock()
         self._counts = dict.fromkeys(counters, 0)
         self._values = {}
+        self._probes = {}
         self._fault = ''
         self._started = time.monotonic()
         self._last_time = self._started
@@ -774,6 +775,12 @@ class Diagnostics:
         with self._lock:
             self._values[key] = value
 
+    def set_probe(self, key, read):
+        """Report ``key`` as what ``read()`` returns at each report: a live figure such as a
+        publisher's matched subscriptions, which a test or an operator waits on."""
+        with self._lock:
+            self._probes[key] = read
+
     def fault(self, message):
         """Report ERROR, with ``message``, until the fault is cleared."""
         with self._lock:
@@ -794,6 +801,7 @@ class Diagnostics:
         with self._lock:
             counts = dict(self._counts)
             values = dict(self._values)
+            probes = dict(self._probes)
             fault = self._fault
             elapsed = max(now - self._last_time, 1e-9)
             grown = {k: counts[k] - self._last_counts.get(k, 0) for k in self._warn_counters
@@ -821,6 +829,7 @@ class Diagnostics:
         pairs = [('message rate (Hz)', f'{rate:.2f}')]
         pairs += [(k, str(v)) for k, v in counts.items()]
         pairs += [(k, str(v)) for k, v in values.items()]
+        pairs += [(k, str(read())) for k, read in probes.items()]   # outside the lock: rclpy
         return DiagnosticStatus(
             level=level, name=self._name, message=message, hardware_id=self._hardware_id,
             values=[KeyValue(key=k, value=v) for k, v in pairs])

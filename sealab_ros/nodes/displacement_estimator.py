@@ -119,6 +119,9 @@ class DisplacementEstimator(SealabNode):
             self.diagnostics.set_value(key, value)
         self._publisher = self.create_publisher(
             JointState, topics.DISPLACEMENT, topics.DISPLACEMENT_QOS)
+        # Volatile: a reader matched after a burst never gets it (the driven plant's test
+        # waits on this before it feeds the node).
+        self.diagnostics.set_probe('subscribers', self._publisher.get_subscription_count)
         for mount, name in zip(mounts, self.names):
             self.create_subscription(
                 Imu, topics.imu_measured(mount),

@@ -165,8 +165,9 @@ class VesselPlant(SealabNode):
         self._drive_held = np.zeros((2, len(self.drive_names)))
         self._drive_ended = False
         if self.drive_names:
-            self.create_subscription(JointState, topics.PLANT_DRIVE, self._on_drive,
-                                     topics.DISPLACEMENT_QOS)
+            drive_sub = self.create_subscription(JointState, topics.PLANT_DRIVE, self._on_drive,
+                                                 topics.DISPLACEMENT_QOS)
+            self.diag.set_probe('drive_publishers', drive_sub.get_publisher_count)
         self._command_sub = self.create_subscription(JointState, topics.DAMPER_COMMAND,
                                                      self._on_command, RELIABLE_QOS)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS)
