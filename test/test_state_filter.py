@@ -197,11 +197,12 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
-    'sealab_three_wing': 'UKF ensemble (8 x 30 s): NEES 88 (dim 20), 0 % of steps in its band '
-                         '(137 before the sea rate roughness was read as noise); NIS 5.48, 74 % '
-                         'in band (7.03, 89 %: the roughness is counted in the rate state as '
-                         'well): skids lifting off, the absolute heave a few mm off and '
-                         'over-confident',
+    'sealab_three_wing': 'UKF ensemble (8 x 30 s, told of the start-up ramp as the node '
+                         'tells it): NEES 60.5 (dim 20), 0 % of steps in its band (88 not told '
+                         'of the ramp, when the hull accelerometer biases were learnt wrong in '
+                         'it, e^2/P 15 and 18, now 4.9 and 1.6); NIS 5.48, 74 % in band (the '
+                         'sea rate roughness is counted in the rate state as well): skids '
+                         'lifting off, the absolute heave a few mm off and over-confident',
 }
 _ENSEMBLES = {}
 
@@ -586,14 +587,17 @@ def seeded_run(vessel, duration, seed=None):
             design_u, design_ud)
 
 
-def scenario_filter(vessel, duration, kind, seed=None):
+def scenario_filter(vessel, duration, kind, seed=None, told_of_ramp=True):
     """seeded_run with a fresh make_state_filter(kind) and the sensors it reads: (model,
-    result, filter, SensorEmulator, kind chosen, lift-off fraction)."""
+    result, filter, SensorEmulator, kind chosen, lift-off fraction). The filter is told of the
+    scenario's start-up ramp, as the estimator node tells it (a UKF's sea noise follows it),
+    unless ``told_of_ramp`` is False."""
     from sealab_ros.core import state_ukf
     sc, model, result, dt, mounts, design_u, design_ud = seeded_run(vessel, duration, seed)
     filt, chosen, fraction = state_ukf.make_state_filter(
         model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std)
+        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
+        sea_ramp_time=sc.ramp_time if told_of_ramp else 0.0)
     sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                 stroke_noise_std=sc.stroke_noise_std,
                                 stroke_range=(filt.stroke_low, filt.stroke_high))
@@ -662,10 +666,11 @@ def default_scenario_run(kind, duration):
 
 
 @pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s, '
-                   'after 10 s: NEES 76 of dim 20, NIS 5.60 of dim 7), but the absolute heave '
-                   'is off by a few mm (heave rms error 7.3 mm of 5.1 mm in the first 6 s, '
-                   'the sea ramping in; 5.2 mm after 10 s of 30) with its variance far '
-                   'below that: the sea under the skids is known only while they are wet')
+                   'seed 3, after 10 s: NEES 66 of dim 20, NIS 5.59 of dim 7), but the '
+                   'absolute heave is off by a few mm (heave rms error 5.9 mm of 5.1 mm in the '
+                   'first 6 s, the sea ramping in, 7.3 mm not told of the ramp; 5.0 mm after '
+                   '10 s of 30) with its variance far below that: the sea under the skids is '
+                   'known only while they are wet')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
@@ -1123,8 +1128,10 @@ def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
     at 20.5 s; at 7.7 s before it read the sea's rate roughness as noise) with its heave still
     below the absurd bound; fault() says so, so the node resets it and publishes no such
     estimate."""
+    # Not told of the ramp, the case the ratio was set on. Told of it, as the node runs it,
+    # the UKF is caught at 8.96 s by the absurd bound instead (roll -1.49 rad, std 9e-5).
     model, result, filt, sensors, _, _ = scenario_filter('rescue_impact_large_heave', 22.0,
-                                                         'ukf')
+                                                         'ukf', told_of_ramp=False)
     mounts = filt.mounts
     readings, strokes = sensors.read_record(result)
     cabin = model.dof_index('platform.heave')
