@@ -194,6 +194,22 @@ def start_launcher(nodes, env, **options):
     return RunningProcess([PYTHON, fixture('launch_driver.py'), config], env)
 
 
+def init_isolated_context(domain_id, monkeypatch, log_dir=None):
+    """An initialised rclpy Context on ``domain_id`` that discovers as the test's child
+    processes do: the ROS_*/FASTDDS_* variables of ``ros_env`` are set through ``monkeypatch``
+    first (undone after the test), and rclpy installs no signal handlers (Ctrl-C stays
+    pytest's). The caller shuts it down (``rclpy.try_shutdown(context=...)``)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    for key, value in ros_env(domain_id, log_dir=log_dir).items():
+        if key.startswith(('ROS_', 'FASTDDS_')):
+            monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
 class InProcessNode:
     """The test's own rclpy node on ``domain_id``, in a context of its own, spun by a thread.
 
@@ -202,15 +218,9 @@ class InProcessNode:
     """
 
     def __init__(self, domain_id, monkeypatch, log_dir, name, namespace=None):
-        import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
-        for key, value in ros_env(domain_id, log_dir=log_dir).items():
-            if key.startswith(('ROS_', 'FASTDDS_')):
-                monkeypatch.setenv(key, value)
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.context = init_isolated_context(domain_id, monkeypatch, log_dir)
         self.node = Node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -145,14 +145,6 @@ def listener(domain, monkeypatch, tmp_path):
     made.close()
 
 
-@pytest.fixture
-def processes():
-    started = []
-    yield started
-    for process in started:
-        process.cleanup()
-
-
 def start_player(processes, domain, tmp_path, *params):
     command = [PYTHON, '-m', 'sealab_ros.nodes.bag_player', '--ros-args']
     for param in params:

@@ -1,20 +1,20 @@
 """bag_recorder node, MCAP writer and reader: real processes exchanging real topics.
 
-Each DDS test has its own ROS_DOMAIN_ID, localhost-only discovery and the UDPv4 transport (see
+Each DDS test has its own ROS_DOMAIN_ID (ros_test_utils.next_domain_id: inside
+SEALAB_TEST_DOMAINS when set), localhost-only discovery and the UDPv4 transport (see
 DESIGN.md); the recorder runs as a subprocess and every wait is bounded.
 """
-import os
 import random
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from ros_test_utils import init_isolated_context, next_domain_id, ros_env
 from sealab_ros.bag import msgdefs
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.bag.writer import BagWriter
@@ -22,30 +22,11 @@ from sealab_ros.core.errors import InputError
 
 pytestmark = [pytest.mark.ros]
 
-ROOT = Path(__file__).resolve().parents[1]
 WAIT = 20.0                 # s, upper bound of any wait for DDS
 POLL = 0.05
 
 
 # -- helpers -------------------------------------------------------------------------------------
-
-def domain_id(offset):
-    """A ROS_DOMAIN_ID for one test (0-101 are valid; offsets 0-9 keep it under 100)."""
-    return (os.getpid() % 90) + offset
-
-
-def ros_env(domain):
-    env = dict(os.environ)
-    env.update({
-        'ROS_DOMAIN_ID': str(domain),
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4',
-        'PYTHONPATH': os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep),
-        'PYTHONUNBUFFERED': '1',
-    })
-    env.pop('ROS_LOCALHOST_ONLY', None)
-    return env
-
 
 def wait_for(condition, timeout=WAIT, what='condition'):
     deadline = time.monotonic() + timeout
@@ -69,9 +50,9 @@ class Recorder:
         for key, value in params.items():
             args += ['-p', f'{key}:={value}']
         self._log_file = open(self.log, 'w')
-        self.proc = subprocess.Popen(args, env=ros_env(domain), stdout=self._log_file,
-                                     stderr=subprocess.STDOUT, start_new_session=True,
-                                     cwd=str(tmp_path))
+        self.proc = subprocess.Popen(args, env=ros_env(domain, log_dir=tmp_path),
+                                     stdout=self._log_file, stderr=subprocess.STDOUT,
+                                     start_new_session=True, cwd=str(tmp_path))
 
     def signal(self, signum, timeout=WAIT):
         self.proc.send_signal(signum)
@@ -98,14 +79,8 @@ def rclpy_context(monkeypatch):
     made = []
 
     def make(domain):
-        for key, value in ros_env(domain).items():
-            if key.startswith(('ROS_', 'FASTDDS_')):
-                monkeypatch.setenv(key, value)
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=domain,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        made.append(context)
-        return context
+        made.append(init_isolated_context(domain, monkeypatch))
+        return made[-1]
 
     yield make
     for context in made:
@@ -235,7 +210,7 @@ def test_sigterm_records_every_message_readable_by_rosbags_and_mcap_ros2(
         tmp_path, rclpy_context, recorders):
     from mcap_ros2.reader import read_ros2_messages
     from rosbags.highlevel import AnyReader
-    domain = domain_id(1)
+    domain = next_domain_id()
     context = rclpy_context(domain)
     output = tmp_path / 'run.mcap'
     recorders.append(Recorder(tmp_path, domain, output, topics=list(TOPICS),
@@ -310,7 +285,7 @@ def test_sigterm_records_every_message_readable_by_rosbags_and_mcap_ros2(
 
 @pytest.mark.slow
 def test_sigint_closes_the_bag_recording_all_topics(tmp_path, rclpy_context, recorders):
-    domain = domain_id(2)
+    domain = next_domain_id()
     context = rclpy_context(domain)
     output = tmp_path / 'sigint.mcap'
     topics = {'/plant/joints': TOPICS['/plant/joints']}
@@ -351,7 +326,7 @@ def _prefix_messages_via_mcap(path):
 def test_sigkill_leaves_complete_chunks_readable(tmp_path, rclpy_context, recorders):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
-    domain = domain_id(3)
+    domain = next_domain_id()
     context = rclpy_context(domain)
     topics = {'/plant/joints': TOPICS['/plant/joints']}
     node = make_node(context, 'test_publisher')
@@ -471,7 +446,7 @@ def test_writer_refuses_existing_file(tmp_path):
 def test_recorder_refuses_existing_output(tmp_path):
     existing = tmp_path / 'taken.mcap'
     existing.write_bytes(b'precious')
-    env = ros_env(domain_id(4))
+    env = ros_env(next_domain_id())
     result = subprocess.run(
         [sys.executable, '-m', 'sealab_ros.nodes.bag_recorder', '--ros-args',
          '-p', f'output:={existing}'], env=env, capture_output=True, text=True, timeout=60)

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_test_utils import (next_domain_id, REPO_ROOT, ros_env, start_launcher, wait_for)
+from ros_test_utils import (init_isolated_context, next_domain_id, REPO_ROOT, ros_env,
+                            start_launcher, wait_for)
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.core.scenario import scenario_path
 from sealab_ros.graph import graph_nodes
@@ -72,16 +73,10 @@ class Peer:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
         from sealab_ros.nodes.common import DIAGNOSTICS_QOS, RELIABLE_QOS, SENSOR_QOS
-        for key, value in ros_env(domain).items():
-            if key.startswith(('ROS_', 'FASTDDS_')):
-                monkeypatch.setenv(key, value)
         self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        self.context = init_isolated_context(domain, monkeypatch)
         self.node = rclpy.create_node('fault_peer', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -21,7 +21,8 @@ from filterpy.kalman import KalmanFilter
 import numpy as np
 import pytest
 
-from ros_test_utils import next_domain_id, PYTHON, ros_env, RunningProcess, wait_for
+from ros_test_utils import (init_isolated_context, next_domain_id, PYTHON, ros_env,
+                            RunningProcess, wait_for)
 from sealab_ros.core import heave_filter as hf_mod
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
@@ -254,14 +255,8 @@ class Peer:
     def __init__(self, domain, monkeypatch):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-        for key, value in ros_env(domain).items():
-            if key.startswith(('ROS_', 'FASTDDS_')):
-                monkeypatch.setenv(key, value)
         self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        self.context = init_isolated_context(domain, monkeypatch)
         self.node = rclpy.create_node('test_peer', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -87,14 +87,6 @@ def peer(place, monkeypatch, tmp_path):
     made.close()
 
 
-@pytest.fixture
-def processes():
-    started = []
-    yield started
-    for process in started:
-        process.cleanup()
-
-
 def start(processes, place, tmp_path, node, *params):
     """Start ``python -m sealab_ros.nodes.<node>`` with ``-p`` parameters at ``place``."""
     command = [PYTHON, '-m', f'sealab_ros.nodes.{node}', '--ros-args',
