@@ -123,12 +123,14 @@ def test_mutated_scenario_files_work_or_are_refused(raw):
 
 @pytest.fixture(scope='module')
 def rclpy_context():
+    """One context for the module's nodes, isolated like every DDS test (its own domain,
+    localhost-only discovery): the nodes made here advertise topics too."""
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    rclpy.try_shutdown(context=context)
+    from ros_test_utils import init_isolated_context, next_domain_id
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        context = init_isolated_context(next_domain_id(), monkeypatch)
+        yield context
+        rclpy.try_shutdown(context=context)
 
 
 PARAMETER_VALUES = st.one_of(
