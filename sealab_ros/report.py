@@ -1448,8 +1448,8 @@ def plot_displacement(run, analysis, path):
         t, x, z = entry['_plot']
         t = t - run.t0
         _line(ax, t, z, label=f'true heave of {entry["body"]} (odom)')
-        _line(ax, t, x, label=f'from {entry["topic"]} (MAE {entry["mae_heave_m"] * 1000:.1f} '
-                             'mm)')
+        mae_mm = entry['mae_heave_m'] * 1000
+        _line(ax, t, x, label=f'from {entry["topic"]} (MAE {mae_mm:.1f} mm)')
         ax.axvspan(t[0], t[0] + entry['edge_s'], color='0.9')
         ax.axvspan(t[-1] - entry['edge_s'], t[-1], color='0.9')
         ax.set_ylabel(f'{mount}\n(m)')
@@ -1710,7 +1710,7 @@ def _build(analyses, base_analysis, images):
     for a in all_an:
         failed = [r['label'] for r in a['nordforsk'] if not r['passed']]
         verdict.append(f'{a["header"]["label"]}: ' + ('meets the assessed criteria' if not failed
-                                                     else 'fails ' + '; '.join(failed)))
+                                                      else 'fails ' + '; '.join(failed)))
     doc.ul(verdict)
 
     doc.h(3, 'ISO 2631-1 (cabin vertical acceleration)')
@@ -1720,9 +1720,9 @@ def _build(analyses, base_analysis, images):
         ['comfort (Annex C)'] + [' / '.join(a['cabin'].get('comfort', [])) or '–'
                                  for a in all_an],
         ['MSDV_z over the record (Wf)'] + [_fmt(a['cabin'].get('msdv_z'), '.4f', ' m/s^1.5')
-                                          for a in all_an],
+                                           for a in all_an],
         ['MSI over the record (Km = 1/3)'] + [_fmt(a['cabin'].get('msi_percent'), '.3f', ' %')
-                                             for a in all_an],
+                                              for a in all_an],
         ['MSDV_z over 2 h (extrapolated)'] + [_fmt(a['cabin'].get('msdv_z_2h'), '.3f',
                                                    ' m/s^1.5') for a in all_an],
         ['MSI over 2 h (Annex D)'] + [_fmt(a['cabin'].get('msi_2h_percent'), '.2f', ' %')
@@ -1734,8 +1734,8 @@ def _build(analyses, base_analysis, images):
     rows = []
     for a in all_an:
         for body, b in a['bodies'].items():
-            rows.append([a['header']['label'], body + ('' if b['in_vessel'] else ' (not in the '
-                                                             'vessel file)'),
+            rows.append([a['header']['label'],
+                         body + ('' if b['in_vessel'] else ' (not in the vessel file)'),
                          _fmt(b['rms_heave_m'], '.4f', ' m'),
                          _fmt(b['heave_amplitude_m'], '.4f', ' m'),
                          _fmt(b['rms_roll_deg'], '.3f', ' deg'),

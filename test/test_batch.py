@@ -129,7 +129,7 @@ def test_monte_carlo_mean_of_m0_converges_to_the_spectrum():
 
 @pytest.mark.parametrize('parameters, field, words', [
     ({'stiffnes': [4500.0]}, 'parameters.stiffnes', ['unknown parameter',
-                                                      'suspension_stiffness']),
+                                                     'suspension_stiffness']),
     ({'hs': []}, 'parameters.hs', ['empty range']),
     ({'tp': {'start': 2.0, 'stop': 3.0, 'num': 0}}, 'parameters.tp.num', ['empty range']),
     ({'hs': ['big']}, 'parameters.hs[0]', ['finite number']),
@@ -165,7 +165,7 @@ def test_table_plots_and_confidence_bands(tmp_path):
     assert len(stats) == 2 and np.all(stats['count'] == 3)
     assert np.all(stats['ci_half_width'] > 0)
     paths = batch.write_table(frame, str(tmp_path)) + batch.plot_sweep(frame, sweep,
-                                                                        str(tmp_path))
+                                                                       str(tmp_path))
     assert [os.path.basename(p) for p in paths] == [
         'sweep.csv', 'sweep.parquet', 'rms_vertical_accel_g_vs_suspension_damping.png',
         'iso2631_wk_rms_ms2_vs_suspension_damping.png',

@@ -350,7 +350,7 @@ def last_statuses(bag):
     for _, _, _, msg in bag.messages(['/diagnostics']):
         for status in msg.status:
             last[status.name.split(':', 1)[0]] = (status.level, status.message,
-                                                   {kv.key: kv.value for kv in status.values})
+                                                  {kv.key: kv.value for kv in status.values})
     return last
 
 
@@ -410,7 +410,7 @@ def fault_free_errors(bag, accel_noise, anchor_std):
                    for s, f in zip(c['stamp'], c['linear_acceleration.z'])]
     c = bag.columns('/sensors/stroke')
     events += [(int(round(s * NS_PER_S)), 'stroke', p[0]) for s, p in zip(c['stamp'],
-                                                                            c['position'])]
+                                                                          c['position'])]
     events.sort(key=lambda e: e[0])
     estimator = HeaveEstimator(HeaveFilter(1.0 / LOSSY_RATE, accel_noise, 0.001, anchor_std),
                                period_ns, 2)

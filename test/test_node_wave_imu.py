@@ -169,7 +169,7 @@ def run_real_mode(peer, processes, place, tmp_path, label):
 
 
 def test_real_mode_blocks_are_the_sea_record_and_seeded(peer, processes, place, tmp_path,
-                                                         sea):
+                                                        sea):
     scenario, model, t, eta, rate = sea
     m = scenario.control_every
     first_blocks, probes = run_real_mode(peer, processes, place, tmp_path, 'first run')

@@ -108,8 +108,9 @@ def test_plant_in_lockstep_equals_offline_core_run(tmp_path, monkeypatch):
     spinning = threading.Thread(target=executor.spin, daemon=True)
     spinning.start()
     plant = RunningProcess(
-        [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p', f'scenario:={path}',
-         '-p', 'time_mode:=lockstep', '-p', 'command_timeout:=20.0'], env=env, cwd=REPO_ROOT)
+        [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args',
+         '-p', f'scenario:={path}', '-p', 'time_mode:=lockstep', '-p', 'command_timeout:=20.0'],
+        env=env, cwd=REPO_ROOT)
     try:
         assert wait_for(lambda: helper.blocks.get_subscription_count() > 0, 30.0)
         helper.publish_blocks(helper.lead)

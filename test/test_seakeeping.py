@@ -338,7 +338,7 @@ def test_measured_hs_tp_of_sum_of_sinusoids():
     freqs = np.array([0.13, 0.2, 0.31])
     t = record(3600.0, 4.0)
     eta = sum(a * np.cos(2.0 * np.pi * f * t + p) for a, f, p in zip(amps, freqs,
-                                                                      [0.3, 1.1, 2.0]))
+                                                                     [0.3, 1.1, 2.0]))
     m0 = float(np.sum(amps ** 2) / 2.0)
     m2 = float(np.sum(amps ** 2 * (2.0 * np.pi * freqs) ** 2) / 2.0)
     out = sk.measured_hs_tp(t, eta)
