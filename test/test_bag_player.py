@@ -207,14 +207,19 @@ class WakeProbe:
 
 
 def check_timing(listener, topics, expected, probe, what, rate=1.0, time_index=1):
-    """Assert each message's receive offset from the first matches its bag offset / rate.
+    """Assert each message's receive offset matches its bag offset / rate, about the median.
 
-    Receive times are time.monotonic() in the listener's callback. The same errors measured
+    Receive times are time.monotonic() in the listener's callback. The errors are taken about
+    their median, not about the first message: a constant latency is not the player's timing,
+    and the first message on a new connection can be the slow one (a clean-clone CI run: the
+    player published it on time, p50 0.06 ms, but it reached the callback 1.1 ms later than the
+    rest, so every other message read 0.9-1.2 ms early against it). The same errors measured
     with the DDS source timestamps (when the player published) and reception timestamps are
     reported too, to tell the player's timing from the listener's. Returns the receive times.
     """
     errors, wall = timing_errors(
         [m for topic in topics for m in listener.messages(topic)], expected, rate, time_index)
+    errors = errors - np.median(errors)
     stamps = [m for topic in topics for m in listener.stamps(topic)]
     sent, _ = timing_errors([(src, data) for data, src, _ in stamps], expected, rate,
                             time_index)
