@@ -37,7 +37,7 @@ BEST_EFFORT_LOSS = 0.02     # most of a best-effort topic's messages a replay ma
 JITTER = 0.008              # s; IMU log times are irregular by up to this, to be reproduced
 PUBLISH_LAG = (0.001, 0.003)  # s; publish time = log time minus a random lag (order is kept)
 T_START = 1_700_000_000 * 10**9   # ns: bag time of the first message
-TIMING_TOLERANCE = 0.005    # s; every message's offset from the first, against the bag's
+TIMING_TOLERANCE = 0.005    # s; a message's timing error (offset about the median, or latency)
 QUIET_MACHINE = 0.001       # s; p99 wake-up lateness of a sleeping thread on a quiet machine
 BUSY_TOLERANCE = 0.002      # s; median publish error around its median, on a busy machine
 SPAN_TOLERANCE = 0.02       # s on the whole span of a run
