@@ -208,7 +208,8 @@ def publish_all(publishers, messages, period=0.002):
 @pytest.mark.slow
 def test_sigterm_records_every_message_readable_by_rosbags_and_mcap_ros2(
         tmp_path, rclpy_context, recorders):
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
     domain = next_domain_id()
     context = rclpy_context(domain)
@@ -239,8 +240,11 @@ def test_sigterm_records_every_message_readable_by_rosbags_and_mcap_ros2(
 
     # mcap_ros2
     got = {topic: [] for topic in TOPICS}
-    for item in read_ros2_messages(str(output)):
-        got[item.channel.topic].append(item.ros_msg)
+    # (make_reader with the ROS 2 decoder: mcap_ros2.reader is deprecated.)
+    with open(output, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, decoded in reader.iter_decoded_messages():
+            got[channel.topic].append(decoded)
     for topic in TOPICS:
         assert len(got[topic]) == n, topic
         for sent, read in zip(messages[topic], got[topic]):
