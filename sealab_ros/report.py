@@ -369,10 +369,6 @@ def read_messages(bag, topic):
     return read_columns(bag, [], raw=[topic])[topic]
 
 
-def _channel(bag, topic):
-    return next(c for c in bag._channels.values() if c.topic == topic)
-
-
 def _decode_raw(bag, state):
     decode = bag.decoder(state.topic)    # a schema it cannot parse or decode is refused
     state.messages.sort(key=lambda m: m[0])
@@ -568,7 +564,7 @@ def read_columns(bag, topics, fields=None, raw=()):
     slow = set()
     for topic in topics:
         info = bag.topics[topic]
-        schema = bag._schemas.get(_channel(bag, topic).schema_id)
+        _, schema = bag.channel_schema(topic)
         try:
             types = schema_types(info.msgtype, schema.data.decode('utf-8'))
         except (AttributeError, ValueError, UnicodeDecodeError):
@@ -591,10 +587,10 @@ def read_columns(bag, topics, fields=None, raw=()):
         else:
             out[topic] = states[topic].columns()
     for topic in raw:
-        decoded = None if topic in slow else _decode_raw(bag, states[topic])
-        if decoded is None:
-            decoded = [(log, msg) for _, log, _, msg in bag.messages([topic])]
-        out[topic] = decoded
+        if topic in slow:
+            out[topic] = [(log, msg) for _, log, _, msg in bag.messages([topic])]
+        else:
+            out[topic] = _decode_raw(bag, states[topic])
     return out
 
 

@@ -357,16 +357,20 @@ class Bag:
                     continue
                 yield channel.topic, record.log_time, record.publish_time, record.data
 
+    def channel_schema(self, topic):
+        """(channel, schema or None) of ``topic``, the records as the file holds them."""
+        channel = next(c for c in self._channels.values() if c.topic == topic)
+        return channel, self._schemas.get(channel.schema_id)
+
     def decoder(self, topic, factory=None):
         """The mcap_ros2 decoder of one topic's messages; a schema it cannot parse (a
         damaged one: bad UTF-8, a broken definition) or decode is refused."""
         if factory is None:
             from mcap_ros2.decoder import DecoderFactory
             factory = DecoderFactory()
-        channel = next(c for c in self._channels.values() if c.topic == topic)
+        channel, schema = self.channel_schema(topic)
         try:
-            decode = factory.decoder_for(channel.message_encoding,
-                                         self._schemas.get(channel.schema_id))
+            decode = factory.decoder_for(channel.message_encoding, schema)
         except Exception as exc:  # noqa: BLE001 - mcap_ros2's parse errors of any kind
             _refuse(self.path, f'topic {topic} schema', channel.schema_id,
                     f'cannot be parsed ({type(exc).__name__}: {str(exc)[:100]})')
