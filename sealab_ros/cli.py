@@ -10,6 +10,7 @@
                                                           optimisation (local or Dask)
     sealab measured-in SCENARIO [--bag BAG] [--reference R] pontoon IMUs -> displacement ->
                                                           driven pontoons -> platform vs truth
+    sealab fidelity [PAPER ...] [--out DIR] [--quick]     the three papers' tables beside ours
 """
 import argparse
 import json
