@@ -68,7 +68,8 @@ _SOURCE = 'UnscentedStateFilter'
 MAX_SUBSTEP = 0.005
 #: Sigma-point spread (Wan & van der Merwe 2000 suggest 1e-3 .. 1; the widest samples the
 #: contact's kink, not only the tangent at the mean: sealab_cruise, 20 s, NEES 209 at 1.0 and
-#: 370 at 0.5, 1e7 at 0.1).
+#: 370 at 0.5, 1e7 at 0.1; since the roughness and the ramp, 5 kn, seeds 1-3, 30 s: 60.3 at 1.0
+#: with heave errors of 4.0-5.0 mm, 56.8 at 0.8 with 5.7-7.7 mm, 108.5 at 1.3).
 UKF_ALPHA = 1.0
 #: ``make_state_filter(kind='auto')`` takes this filter for a vessel whose contacts are dry (or
 #: pull) for more than this fraction of the design sea's linear response
@@ -471,15 +472,20 @@ class UnscentedStateFilter(sf.StateFilter):
     def _damping_key(self):
         return ()     # the damping is in Q_nl, not in the matrices
 
+    def sigma_point_set(self):
+        """The sigma-point set (Merwe's scaled set on the Cholesky factor of P). Which
+        directions it samples the contacts' kink in matters: with the symmetric or the
+        eigenvector square root of P the sealab NEES reads 51-154 per seed against 56-66
+        (docs/estimator.md item 11, ``bench/bench_ukf_transform.py``)."""
+        return MerweScaledSigmaPoints(self.dim_x, alpha=UKF_ALPHA, beta=2.0, kappa=UKF_KAPPA)
+
     def reset(self, initial=None):
         """Start again at the mean state with the prior covariance (``initial``: 'rest' or
         'stationary', default the filter's own), as StateFilter.reset."""
         if initial is not None and initial not in sf.INITIAL_PRIORS:
             raise InputError(_SOURCE, 'initial', initial, f'must be one of {sf.INITIAL_PRIORS}')
-        points = MerweScaledSigmaPoints(self.dim_x, alpha=UKF_ALPHA, beta=2.0,
-                                        kappa=UKF_KAPPA)
         ukf = BatchUnscentedKalmanFilter(self.propagate, dim_x=self.dim_x, dim_z=self.dim_z,
-                                         dt=self.dt, hx=self._hx, points=points)
+                                         dt=self.dt, hx=self._hx, points=self.sigma_point_set())
         ukf.x = np.zeros(self.dim_x)
         chosen, self.initial = self.initial, initial or self.initial
         try:
