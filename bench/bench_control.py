@@ -4,12 +4,17 @@
 
 Cases (the issue's): the rescue catamaran in its default JONSWAP bow sea (Hs 0.42 m, Tp 2.5 s,
 135 deg) and in the paper's 0.8 Hz 'large heave' impact input (0.25 m); the Fridsma cabin in
-regular head waves at Fr 1.2 (H/b 0.222, lambda/L 4). For each: rigid (the vessel's rigid
+regular head waves at Fr 1.2 (H/b 0.222, lambda/L 4). Besides them the SEALAB three-wing craft
+at its 25 m/s cruise (sealab_cruise) in the JONSWAP seas of a 5 kn and of the shipped 10 kn
+wind, where the sea-hook damper is the paper's own. For each: rigid (the vessel's rigid
 variant), passive (the paper's settings: 221 and 294 N s/m; 9 N s/m for the Fridsma cabin; the
-damper's softest setting for reference) and every semi-active law, closed loop through
-``simulate(controller=...)`` (core/closed_loop.py: the vessel files' damper bandwidth, 15 Hz),
-from the true state and from the state filter on emulated sensors (mems_16g IMUs, 1 mm
-potentiometers).
+three-wing craft, whose paper gives no passive setting, 1, 2, 5 (its nominal) and 10 kN s/m;
+the damper's softest and hardest settings for reference) and every
+semi-active law, closed loop through ``simulate(controller=...)`` (core/closed_loop.py: the
+vessel files' damper bandwidth, 15 Hz), from the true state and from the state filter the
+state_estimator node runs (the linear filter; the UKF on the three-wing craft) on emulated
+sensors (mems_16g IMUs, 1 mm potentiometers). A law that reads a signal the filter does not
+estimate (the sea-hook's sea-following term under the linear filter) is not run from it.
 
 Gains: a small grid per law, searched on the true state (listed in GRID, all printed); the
 best setting of each law is then run from the estimate. 'Best passive' is the better of the
@@ -26,15 +31,23 @@ import time
 import numpy as np
 
 from sealab_ros.core import closed_loop as cl
+from sealab_ros.core.errors import InputError
 from sealab_ros.core.model import build_model
 from sealab_ros.core.scenario import load_scenario, sea_record
 
+SEALAB_PASSIVE = (1000.0, 2000.0, 5000.0, 10000.0)
 CASES = [
-    # name, scenario, duration (s), rigid variant, paper's passive settings (N s/m)
-    ('rescue_jonswap', 'default', 25.0, 'rescue_catamaran:rigid', (221.0, 294.0)),
+    # name, scenario, duration (s), rigid variant, paper's passive settings (N s/m), sea changes
+    ('rescue_jonswap', 'default', 25.0, 'rescue_catamaran:rigid', (221.0, 294.0), None),
     ('rescue_impact_0.8Hz', 'rescue_impact_large_heave', 15.0, 'rescue_catamaran:rigid',
-     (221.0, 294.0)),
-    ('fridsma_Fr1.2_head', 'fridsma_regular_head', 15.0, 'fridsma_cabin:rigid_cabin', (9.0,)),
+     (221.0, 294.0), None),
+    ('fridsma_Fr1.2_head', 'fridsma_regular_head', 15.0, 'fridsma_cabin:rigid_cabin', (9.0,),
+     None),
+    # The SEALAB paper gives the damper's range (1-20 kN s/m), no passive setting: a grid in it.
+    ('sealab_cruise_5kn', 'sealab_cruise', 20.0, 'sealab_three_wing:rigid_skids',
+     SEALAB_PASSIVE, {'wind_speed_kn': 5.0}),
+    ('sealab_cruise_10kn', 'sealab_cruise', 20.0, 'sealab_three_wing:rigid_skids',
+     SEALAB_PASSIVE, None),
 ]
 
 
@@ -55,7 +68,8 @@ def grid(model):
         'hybrid': [{'alpha': a, 'gain': 2.0 * c_max} for a in (0.5, 0.75)],
         'add': [{}],
         'mixed_sh_add': [{'alpha': f * w_c} for f in (1.0, 2.0)],
-        'sea_hook': [{'gain': 4.0 * c_max, 'beta': 0.1}, {'mode': 'on_off', 'beta': 0.3}],
+        'sea_hook': [{'gain': f * c_max} for f in (1.0, 2.0, 4.0)]
+        + [{'gain': 4.0 * c_max, 'beta': 0.1}, {'mode': 'on_off', 'beta': 0.3}],
         'clipped_optimal': [{'control_weight': w} for w in (0.01, 0.1)],
     }
     return out
@@ -83,9 +97,9 @@ def row(case, name, gains, source, f, base, limit):
           f'{100 * f.at_max:.0f} % |', flush=True)
 
 
-def run_case(name, scenario_name, duration, rigid_variant, passive_settings, quick):
+def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea, quick):
     sc = load_scenario(scenario_name)
-    sc = dataclasses.replace(sc, duration=duration)
+    sc = dataclasses.replace(sc, duration=duration, **({'sea': {**sc.sea, **sea}} if sea else {}))
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     since = sc.ramp_time + 2.0
@@ -135,15 +149,21 @@ def run_case(name, scenario_name, duration, rigid_variant, passive_settings, qui
         best[law] = (f, params)
     for law, (f, params) in best.items():
         row(name, law, label(params), 'truth', f, base, limit)
-        fe, _ = cl.run_law(model, spec_of(model, law, params), 'estimate', t, u, ud,
-                           sc.control_every, sc.internal_dt, since=since, scenario=sc,
-                           seed=sc.seed)
+        try:
+            fe, _ = cl.run_law(model, spec_of(model, law, params), 'estimate', t, u, ud,
+                               sc.control_every, sc.internal_dt, since=since, scenario=sc,
+                               seed=sc.seed)
+        except InputError as refused:
+            print(f'| {name} | {law} | {label(params)} | estimate | not run: {refused} |',
+                  flush=True)
+            results.append((law, params, f, None))
+            continue
         row(name, law, label(params), 'estimate', fe, base, limit)
         results.append((law, params, f, fe))
 
     hits = passive[best_c].end_stop_hits
     for source, index in (('truth', 2), ('estimate', 3)):
-        ok = [r for r in results if r[index].end_stop_hits <= hits]
+        ok = [r for r in results if r[index] is not None and r[index].end_stop_hits <= hits]
         if not ok:
             print(f'\n{name} ({source}): no semi-active law without more end-stop hits than '
                   f'passive ({hits})')

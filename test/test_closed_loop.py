@@ -55,3 +55,41 @@ def test_constant_damping_outside_the_damper_range_is_refused_and_a_law_saturate
     np.testing.assert_array_equal(saturated.damping, np.broadcast_to(
         model.sus_c_max, saturated.damping.shape))
     np.testing.assert_allclose(saturated.q, inside.q, rtol=1e-9, atol=1e-12)
+
+
+def test_the_closed_loop_runs_the_estimators_filter_and_refuses_unestimated_signals():
+    """From the estimate the closed loop runs the filter the state_estimator node runs for the
+    scenario (the UKF on the jumping three-wing craft, told of the start-up ramp; the linear
+    filter on the rescue catamaran). The sea-hook's sea-following term reads the sea-surface
+    rate: the UKF's probe-rate state, never the plant's input; the linear filter keeps no sea,
+    so that law is refused from it, naming the signal, as the node refuses it."""
+    import pytest
+    from sealab_ros.core.errors import InputError
+    from sealab_ros.core.state_ukf import UnscentedStateFilter
+    sc = dataclasses.replace(load_scenario('sealab_cruise'), duration=1.0)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    controller = cl.Controller(model, {'law': 'sea_hook', 'gain': 40000.0, 'beta': 0.1},
+                               'estimate', t, u, ud, sc.control_every, sc.internal_dt,
+                               scenario=sc, seed=sc.seed)
+    assert isinstance(controller.filter, UnscentedStateFilter)
+    assert controller.filter_kind == 'ukf'
+    assert controller.filter.sea_ramp_time == sc.ramp_time
+    x = np.arange(controller.filter.dim_x, dtype=float)
+    rates = x[controller.filter.slice_ud][controller.probes]
+    np.testing.assert_array_equal(controller._sea_velocity(0, x), rates)
+    assert not np.allclose(rates, ud[0, controller.probes])
+    rescue = dataclasses.replace(load_scenario('default'), duration=1.0)
+    model = rescue.model()
+    t, u, ud, _ = sea_record(rescue, model)
+    with pytest.raises(InputError, match='needs sea_velocity, which the kf state filter'):
+        cl.Controller(model, {'law': 'sea_hook', 'gain': 2400.0, 'beta': 0.1}, 'estimate', t,
+                      u, ud, rescue.control_every, rescue.internal_dt, scenario=rescue)
+    # The pure sea-hook (beta 0: the hull hooked to mean sea level) needs no sea signal.
+    pure = cl.Controller(model, {'law': 'sea_hook', 'gain': 2400.0}, 'estimate', t, u, ud,
+                         rescue.control_every, rescue.internal_dt, scenario=rescue)
+    assert pure.filter_kind == 'kf'
+    # From the truth the sea-following term reads the plant's input.
+    truth = cl.Controller(model, {'law': 'sea_hook', 'gain': 2400.0, 'beta': 0.1}, 'truth', t,
+                          u, ud, rescue.control_every, rescue.internal_dt, scenario=rescue)
+    np.testing.assert_array_equal(truth._sea_velocity(3, None), ud[3, truth.probes])

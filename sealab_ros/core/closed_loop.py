@@ -7,8 +7,10 @@ IMU and potentiometer readings of that stamp (``SensorEmulator``, the graph's er
 the law commands, a first-order :class:`~sealab_ros.core.damper_laws.DamperActuator` (the
 damper's bandwidth: the vessel file's ``damper_bandwidth_hz``, as the plant node applies it)
 turns the command into the coefficient the plant gets over the next period
-(``simulate(..., controller=...)`` holds it over the block). The filter is told the applied
-coefficients (they change its process model). No rclpy here.
+(``simulate(..., controller=...)`` holds it over the block). The filter is the one the
+state_estimator node runs for the scenario (``estimator_settings``: by default ``auto``, the
+UKF for a craft that jumps, told of the start-up ramp) and is told the applied coefficients
+(they change its process model). No rclpy here.
 
 Signals a law may read, per suspension (small angles, REP 103):
 
@@ -17,7 +19,9 @@ Signals a law may read, per suspension (small angles, REP 103):
   attachment point, ``r_upper . q'`` and ``r_lower . q'`` (its kinematics rows);
 * ``sprung_acceleration``: ``r_upper . q''`` (truth: the plant's; estimate: the filter model's
   ``M^-1 (d + e - K q - C q')``);
-* ``sea_velocity``: the sea-surface rate at the probe nearest the lower attachment;
+* ``sea_velocity``: the sea-surface rate at the probe nearest the lower attachment (truth:
+  the plant's input; estimate: the UKF's probe-rate state; the linear filter keeps no sea
+  elevation, so a law that reads it is refused from its estimate);
 * ``plant_state``: ``[q, q']`` for the clipped-optimal law.
 """
 import dataclasses
@@ -27,12 +31,15 @@ import numpy as np
 from sealab_ros.core.damper_laws import DamperActuator, DamperState, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
-from sealab_ros.core.scenario import design_sea_record
+from sealab_ros.core.scenario import design_sea_record, estimator_settings
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core import state_ukf
 
 SOURCES = ('truth', 'estimate')
+#: state_estimator's ``filter`` -> make_state_filter's kind. The heave filter estimates one
+#: suspension only; the closed loop runs the linear state filter in its place.
+FILTER_KINDS = {'auto': 'auto', 'state': 'kf', 'ukf': 'ukf', 'heave': 'kf'}
 
 
 def attachment_rows(model):
@@ -89,7 +96,7 @@ class Controller:
     """The simulate() controller callback: law + actuator, from truth or from the filter."""
 
     def __init__(self, model, law_spec, source, t, u, ud, control_every, internal_dt,
-                 scenario=None, bandwidth_hz=None, filter_args=None, seed=0):
+                 scenario=None, bandwidth_hz=None, filter_args=None, seed=0, filter_kind=None):
         if source not in SOURCES:
             raise InputError('closed_loop', 'source', source, f'must be one of {SOURCES}')
         self.model = model
@@ -113,19 +120,53 @@ class Controller:
                       else model.mount_names)
             preset = scenario.imu_preset if scenario is not None else 'mems_16g'
             noise = scenario.stroke_noise_std if scenario is not None else 0.001
-            # The linear filter as the state_estimator node builds it: its sea model fitted to
-            # the scenario's design sea (the sea state, not this realisation); without a
-            # scenario, to the record itself.
+            # The filter as the state_estimator node builds it: its sea model fitted to the
+            # scenario's design sea (the sea state, not this realisation), told of the
+            # start-up ramp; without a scenario, to the record itself.
             design_u, design_ud = ((u, ud) if scenario is None
                                    else design_sea_record(scenario, model)[1:3])
-            self.filter, _, _ = state_ukf.make_state_filter(
-                model, self.period, design_u, design_ud, internal_dt, kind='kf',
-                mounts=mounts, imu=preset,
-                stroke_noise_std=noise, **(filter_args or {}))
+            if filter_kind is None:
+                filter_kind = ('auto' if scenario is None else
+                               FILTER_KINDS[estimator_settings(scenario, model)['filter']])
+            self.filter, self.filter_kind, _ = state_ukf.make_state_filter(
+                model, self.period, design_u, design_ud, internal_dt, kind=filter_kind,
+                sea_ramp_time=scenario.ramp_time if scenario is not None else 0.0,
+                mounts=mounts, imu=preset, stroke_noise_std=noise, **(filter_args or {}))
+            self._sea_rate_states = getattr(self.filter, 'slice_ud', None)
+            self._refuse_unestimated_signals(law_spec)
             self.sensors = sf.SensorEmulator(
                 model, 1.0 / self.period, mounts, preset, seed=seed, stroke_noise_std=noise,
                 stroke_range=(self.filter.stroke_low, self.filter.stroke_high))
         self.estimates = []
+
+    def _sea_velocity(self, k, estimate):
+        """The sea-surface rate at each suspension's probe: the plant's input (truth), the
+        UKF's probe-rate state (estimate), or None where the filter keeps no sea."""
+        if estimate is None:
+            return self.ud[k, self.probes]
+        if self._sea_rate_states is None:
+            return None
+        return estimate[self._sea_rate_states][self.probes]
+
+    def _refuse_unestimated_signals(self, law_spec):
+        """A law that reads a signal this filter does not estimate is refused here, before
+        the run, as the damper_controller node refuses it at start (and not fed the truth)."""
+        n = self.model.n_suspensions
+        zeros = np.zeros(n)
+        probe = DamperState(
+            stroke=zeros, stroke_rate=zeros, sprung_velocity=zeros, unsprung_velocity=zeros,
+            sprung_acceleration=zeros, plant_state=np.zeros(2 * self.model.n),
+            sea_velocity=None if self._sea_rate_states is None else zeros)
+        try:
+            self.law.command(probe)
+        except InputError as error:
+            raise InputError(
+                'closed_loop', 'law', law_spec.get('law'),
+                f'needs {error.field}, which the {self.filter_kind} state filter does not '
+                f'estimate (from the estimate a law may read stroke, stroke rate, sprung and '
+                f'unsprung velocity, sprung acceleration, the model state'
+                f'{", sea velocity" if self._sea_rate_states is not None else ""}); run it '
+                f"from source 'truth'") from None
 
     def __call__(self, t, x, element_state):
         m, n = self.model, self.model.n
@@ -143,7 +184,8 @@ class Controller:
         state = DamperState(
             stroke=m.sus_G @ q, stroke_rate=m.sus_G @ v, sprung_velocity=self.upper @ v,
             unsprung_velocity=self.lower @ v, sprung_acceleration=self.upper @ a,
-            sea_velocity=self.ud[k, self.probes], plant_state=np.concatenate([q, v]))
+            sea_velocity=self._sea_velocity(k, xe if self.filter is not None else None),
+            plant_state=np.concatenate([q, v]))
         command = self.law.command(state)
         self.c_applied = self.actuator.update(command, self.period)
         return self.c_applied
@@ -200,10 +242,11 @@ def run_passive(model, t, u, ud, damping=None, since=0.0, output_every=10):
 
 
 def run_law(model, law_spec, source, t, u, ud, control_every, internal_dt, since=0.0,
-            scenario=None, bandwidth_hz=None, seed=0, output_every=10):
+            scenario=None, bandwidth_hz=None, seed=0, output_every=10, filter_kind=None):
     """Figures of a closed-loop run of a law from ``source`` ('truth' or 'estimate')."""
     controller = Controller(model, law_spec, source, t, u, ud, control_every, internal_dt,
-                            scenario=scenario, bandwidth_hz=bandwidth_hz, seed=seed)
+                            scenario=scenario, bandwidth_hz=bandwidth_hz, seed=seed,
+                            filter_kind=filter_kind)
     result = simulate(model, t, u, ud, controller=controller, control_every=control_every,
                       output_every=output_every)
     return figures(result, since, controller.estimates), result
