@@ -30,12 +30,25 @@ def _simulate(args):
     from sealab_ros.core.simulate import simulate
     import dataclasses
     scenario = load_scenario(args.scenario)
-    if args.duration:
-        scenario = dataclasses.replace(scenario, duration=float(args.duration))
     model = scenario.model()
+    if args.duration and float(args.duration) > scenario.duration + 1e-9:
+        # Longer than the scenario: a longer sea of the same spectrum and seed. A random sea's
+        # realisation depends on its length (its FFT grid), so it is not the graph's.
+        scenario = dataclasses.replace(scenario, duration=float(args.duration))
+        print(f'[sealab] --duration {scenario.duration:g} s is longer than the scenario file\'s: '
+              f'its sea is synthesised anew for that length (sealab run refuses it)')
+        t, u, ud, _ = sea_record(scenario, model)
+    else:
+        # The scenario's own sea, cut where the run ends: the sea the graph's wave generator
+        # publishes for `sealab run --duration` (a random sea drawn for the shorter length
+        # would be another realisation).
+        t, u, ud, _ = sea_record(scenario, model)
+        if args.duration:
+            keep = int(round(float(args.duration) / scenario.internal_dt)) + 1
+            t, u, ud = t[:keep], u[:keep], ud[:keep]
+            scenario = dataclasses.replace(scenario, duration=float(args.duration))
     print(f'[sealab] {scenario.name}: {model.name} for {scenario.duration:g} s at '
           f'{1 / scenario.internal_dt:g} Hz internal step', flush=True)
-    t, u, ud, _ = sea_record(scenario, model)
     damping = controller = None
     law = scenario.control.get('law', 'passive')
     if law == 'passive' and 'c' in scenario.control:
@@ -172,7 +185,9 @@ def main(argv=None):
     p = sub.add_parser('simulate', help='offline run of a scenario (no ROS needed)')
     p.add_argument('scenario', help='scenario name in config/scenarios or a YAML path')
     p.add_argument('--out', help='output folder (default runs/<scenario>)')
-    p.add_argument('--duration', type=float, help='override the scenario duration (s)')
+    p.add_argument('--duration', type=float,
+                   help="run only the first S seconds of the scenario's sea, as sealab run "
+                        '--duration does (longer than the scenario: a new, longer sea)')
     p.set_defaults(func=_simulate)
     p = sub.add_parser('run', help='run the node graph of a scenario, recorded to MCAP')
     p.add_argument('scenario', help='scenario name in config/scenarios or a YAML path')

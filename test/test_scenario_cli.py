@@ -85,6 +85,54 @@ def test_simulate_runs_a_semi_active_law_from_the_estimate(tmp_path, capsys):
     assert cut > 0.25
 
 
+def test_simulate_duration_runs_the_first_seconds_of_the_scenarios_own_sea(tmp_path):
+    """`sealab simulate X --duration D` runs the first D seconds of the scenario's sea, the sea
+    the graph's wave generator publishes for `sealab run X --duration D`. A random sea drawn
+    for the shorter length is another realisation (its FFT grid is the length's)."""
+    import dataclasses
+    import numpy as np
+    from sealab_ros.core.run_summary import summarise
+    from sealab_ros.core.simulate import simulate
+    out = os.path.join(tmp_path, 'run')
+    assert main(['simulate', 'default', '--duration', '4', '--out', out]) == 0
+    with open(os.path.join(out, 'summary.json')) as handle:
+        summary = json.load(handle)
+    sc = load_scenario('default')
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    keep = int(round(4.0 / sc.internal_dt)) + 1
+    every = int(round(1.0 / (sc.output_rate * sc.internal_dt)))
+    result = simulate(model, t[:keep], u[:keep], ud[:keep], output_every=every)
+    own = summarise(result, dataclasses.replace(sc, duration=4.0))
+    assert summary['simulated_s'] == pytest.approx(4.0)
+    assert summary['rms_vertical_accel_g'] == pytest.approx(own['rms_vertical_accel_g'],
+                                                            rel=1e-9)
+    _, u_short, _, _ = sea_record(dataclasses.replace(sc, duration=4.0), model)
+    assert np.max(np.abs(u_short[:keep] - u[:keep])) > 0.01   # why it matters
+
+
+def test_simulate_runs_the_sea_hook_from_the_ukf_on_the_jumping_craft(tmp_path, capsys):
+    """sealab_sea_hook offline as the graph runs it: the sea-hook (40 kN s/m, the hull hooked
+    to mean sea level) on the UKF's estimate, against sealab_cruise's passive 5 kN s/m on the
+    same 10 s of sea (measured: 1.097 -> 0.549 g, end-stop hits 2 and 2; the graph's bags
+    of the same runs read 1.098 -> 0.565 g)."""
+    figures = {}
+    for name in ('sealab_cruise', 'sealab_sea_hook'):
+        out = os.path.join(tmp_path, name)
+        assert main(['simulate', name, '--duration', '10', '--out', out]) == 0
+        with open(os.path.join(out, 'summary.json')) as handle:
+            figures[name] = json.load(handle)
+    assert 'law sea_hook from the state estimate' in capsys.readouterr().out
+    passive, hooked = figures['sealab_cruise'], figures['sealab_sea_hook']
+    cut = 1.0 - hooked['rms_vertical_accel_g'] / passive['rms_vertical_accel_g']
+    print(f'\nsea-hook from the UKF, 10 s: RMS hull vertical acceleration '
+          f'{passive["rms_vertical_accel_g"]:.4f} -> {hooked["rms_vertical_accel_g"]:.4f} g '
+          f'({100 * cut:.1f} %), end-stop hits {passive["end_stop_hits"]} -> '
+          f'{hooked["end_stop_hits"]}')
+    assert cut > 0.3
+    assert sum(hooked['end_stop_hits'].values()) <= sum(passive['end_stop_hits'].values())
+
+
 def test_cli_reports_bad_input_without_traceback(tmp_path, capsys):
     path = write_scenario(tmp_path, sea={'hs': -1.0})
     assert main(['simulate', path]) == 2
