@@ -219,3 +219,32 @@ def test_semi_active_law_in_the_graph_matches_the_core_closed_loop(tmp_path, env
     print(f'\nskyhook, 8 s: RMS cabin vertical acceleration graph {graph:.4f} g, core '
           f'{core:.4f} g')
     assert graph == pytest.approx(core, rel=0.05)
+
+
+def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path, env):
+    """The jumping three-wing craft's loop over DDS: three IMUs, the UKF (filter:=auto), the
+    sea-hook controller and the plant's lift-off contacts, against the same law closed loop in
+    the core, on the same first 10 s of sealab_sea_hook's sea (`--duration` cuts it in both).
+    Measured: graph 0.5646 g, core 0.5491 g (2.8 %; the UKF in the graph starts on the
+    first stamp the plant publishes, the core's on t = 0)."""
+    import json
+    from sealab_ros.cli import main
+    code, output = sealab_run('sealab_sea_hook', os.path.join(tmp_path, 'graph'), env,
+                              '--duration', '10')
+    assert code == 0, output[-4000:]
+    bag = os.path.join(tmp_path, 'graph', 'run.mcap')
+    efforts = np.asarray(open_bag(bag).columns('/damper/command')['effort'])
+    assert efforts.min() < 1100.0 and efforts.max() > 19000.0  # over the 1-20 kN s/m range
+    assert main(['simulate', 'sealab_sea_hook', '--duration', '10',
+                 '--out', os.path.join(tmp_path, 'core')]) == 0
+    with open(os.path.join(tmp_path, 'core', 'summary.json')) as handle:
+        core = json.load(handle)['rms_vertical_accel_g']
+    cols = truth(bag, '/plant/hull/accel')
+    t, a = np.asarray(cols['stamp']), np.asarray(cols['accel.linear.z'])
+    with open(scenario_path('sealab_sea_hook')) as handle:
+        ramp = yaml.safe_load(handle)['ramp_time']
+    keep = t >= ramp
+    graph = float(np.sqrt(np.mean((a[keep] - a[keep].mean()) ** 2))) / 9.80665
+    print(f'\nsea-hook on the UKF, 10 s: RMS hull vertical acceleration graph {graph:.4f} g, '
+          f'core {core:.4f} g')
+    assert graph == pytest.approx(core, rel=0.10)
