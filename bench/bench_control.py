@@ -168,8 +168,8 @@ def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea
             print(f'\n{name} ({source}): no semi-active law without more end-stop hits than '
                   f'passive ({hits})')
             continue
-        law, params, *_ = min(ok, key=lambda r: r[index].accel_rms)
-        win = min(ok, key=lambda r: r[index].accel_rms)[index]
+        chosen = min(ok, key=lambda r: r[index].accel_rms)
+        law, params, win = chosen[0], chosen[1], chosen[index]
         cut = 100.0 * (1.0 - win.accel_rms / base)
         print(f'\n{name} ({source}): best semi-active {law} ({label(params)}) '
               f'{win.accel_rms:.3f} m/s^2 vs best passive {base:.3f} ({best_c:g} N s/m): '

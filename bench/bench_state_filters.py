@@ -45,6 +45,21 @@ class Timed:
         return out
 
 
+def seeded_run(scenario, sea, duration, seed=None):
+    """A seeded core run of a scenario at the filter step, with its sea changes: (scenario,
+    model, result, filter step, IMU mounts, design sea u and u'). ``seed`` None: the
+    scenario's own."""
+    sc = load_scenario(scenario)
+    sc = dataclasses.replace(sc, duration=duration, sea={**sc.sea, **sea},
+                             **({'seed': seed} if seed is not None else {}))
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    result = simulate(model, t, u, ud, output_every=sc.control_every)
+    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    return (sc, model, result, sc.control_every * sc.internal_dt,
+            sc.imus or model.mount_names, design_u, design_ud)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=10.0, help='simulated s per run')
@@ -52,14 +67,8 @@ def main(argv=None):
     print(f'{"vessel":<18} {"filter":<26} {"states":>6} {"mean ms":>8} {"p99 ms":>7} '
           f'{"of 5 ms":>7} {"x KF":>5} {"heave err mm":>12}')
     for vessel, scenario, sea in CASES:
-        sc = load_scenario(scenario)
-        sc = dataclasses.replace(sc, duration=args.duration, sea={**sc.sea, **sea})
-        model = sc.model()
-        t, u, ud, _ = sea_record(sc, model)
-        result = simulate(model, t, u, ud, output_every=sc.control_every)
-        dt = sc.control_every * sc.internal_dt
-        mounts = sc.imus or model.mount_names
-        _, design_u, design_ud, _ = design_sea_record(sc, model)
+        sc, model, result, dt, mounts, design_u, design_ud = seeded_run(scenario, sea,
+                                                                        args.duration)
         cabin = model.dof_index(model.spec.cabin + '.heave')
         kf_mean = None
         for label, kind, options in FILTERS:

@@ -16,7 +16,6 @@ docs/estimator.md item 11 holds the figures (seeds 1-3 on a 2-core machine: abou
 part 1 per seed, 40 s per filter run in part 2).
 """
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -26,10 +25,9 @@ from filterpy.kalman import MerweScaledSigmaPoints
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
+from bench_state_filters import seeded_run  # noqa: E402
 from sealab_ros.core import state_filter as sf  # noqa: E402
 from sealab_ros.core import state_ukf  # noqa: E402
-from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record  # noqa: E402
-from sealab_ros.core.simulate import simulate  # noqa: E402
 
 SETTLE = 10.0            # s: after the start-up ramp and the filter's own transient
 EVERY = 10               # filter steps between compared steps
@@ -51,15 +49,8 @@ ROOTS = (('Cholesky (shipped)', None), ('symmetric', symmetric_root),
 
 def seeded_filter(seed, duration, root=None):
     """(model, result, UKF told of the ramp, sensors) of a seeded sealab_cruise run at 5 kn."""
-    sc = load_scenario('sealab_cruise')
-    sc = dataclasses.replace(sc, duration=duration, seed=seed,
-                             sea={**sc.sea, 'wind_speed_kn': 5.0})
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    dt = sc.control_every * sc.internal_dt
-    mounts = sc.imus or model.mount_names
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run(
+        'sealab_cruise', {'wind_speed_kn': 5.0}, duration, seed)
     filt, _, _ = state_ukf.make_state_filter(
         model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
         imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, sea_ramp_time=sc.ramp_time)

@@ -31,22 +31,21 @@ def _simulate(args):
     import dataclasses
     scenario = load_scenario(args.scenario)
     model = scenario.model()
-    if args.duration and float(args.duration) > scenario.duration + 1e-9:
-        # Longer than the scenario: a longer sea of the same spectrum and seed. A random sea's
-        # realisation depends on its length (its FFT grid), so it is not the graph's.
+    longer = args.duration and float(args.duration) > scenario.duration + 1e-9
+    if longer:
+        # A longer sea of the same spectrum and seed. A random sea's realisation depends on its
+        # length (its FFT grid), so it is not the graph's.
         scenario = dataclasses.replace(scenario, duration=float(args.duration))
         print(f'[sealab] --duration {scenario.duration:g} s is longer than the scenario file\'s: '
               f'its sea is synthesised anew for that length (sealab run refuses it)')
-        t, u, ud, _ = sea_record(scenario, model)
-    else:
+    t, u, ud, _ = sea_record(scenario, model)
+    if args.duration and not longer:
         # The scenario's own sea, cut where the run ends: the sea the graph's wave generator
-        # publishes for `sealab run --duration` (a random sea drawn for the shorter length
-        # would be another realisation).
-        t, u, ud, _ = sea_record(scenario, model)
-        if args.duration:
-            keep = int(round(float(args.duration) / scenario.internal_dt)) + 1
-            t, u, ud = t[:keep], u[:keep], ud[:keep]
-            scenario = dataclasses.replace(scenario, duration=float(args.duration))
+        # publishes for `sealab run --duration` (a sea drawn for the shorter length would be
+        # another realisation).
+        keep = int(round(float(args.duration) / scenario.internal_dt)) + 1
+        t, u, ud = t[:keep], u[:keep], ud[:keep]
+        scenario = dataclasses.replace(scenario, duration=float(args.duration))
     print(f'[sealab] {scenario.name}: {model.name} for {scenario.duration:g} s at '
           f'{1 / scenario.internal_dt:g} Hz internal step', flush=True)
     damping = controller = None

@@ -31,15 +31,15 @@ import numpy as np
 from sealab_ros.core.damper_laws import DamperActuator, DamperState, make_law
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
-from sealab_ros.core.scenario import design_sea_record, estimator_settings
+from sealab_ros.core.scenario import design_sea_record, estimator_settings, state_filter_kind
 from sealab_ros.core.simulate import simulate, snapshot
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core import state_ukf
 
 SOURCES = ('truth', 'estimate')
-#: state_estimator's ``filter`` -> make_state_filter's kind. The heave filter estimates one
-#: suspension only; the closed loop runs the linear state filter in its place.
-FILTER_KINDS = {'auto': 'auto', 'state': 'kf', 'ukf': 'ukf', 'heave': 'kf'}
+#: What a law may read from the estimate, besides stroke and stroke rate (and the UKF's
+#: sea_velocity): the filter estimates every dof.
+ESTIMATED_SIGNALS = ('sprung_velocity', 'unsprung_velocity', 'sprung_acceleration')
 
 
 def attachment_rows(model):
@@ -127,7 +127,7 @@ class Controller:
                                    else design_sea_record(scenario, model)[1:3])
             if filter_kind is None:
                 filter_kind = ('auto' if scenario is None else
-                               FILTER_KINDS[estimator_settings(scenario, model)['filter']])
+                               state_filter_kind(estimator_settings(scenario, model)['filter']))
             self.filter, self.filter_kind, _ = state_ukf.make_state_filter(
                 model, self.period, design_u, design_ud, internal_dt, kind=filter_kind,
                 sea_ramp_time=scenario.ramp_time if scenario is not None else 0.0,
@@ -151,14 +151,10 @@ class Controller:
     def _refuse_unestimated_signals(self, law_spec):
         """A law that reads a signal this filter does not estimate is refused here, before
         the run, as the damper_controller node refuses it at start (and not fed the truth)."""
-        n = self.model.n_suspensions
-        zeros = np.zeros(n)
-        probe = DamperState(
-            stroke=zeros, stroke_rate=zeros, sprung_velocity=zeros, unsprung_velocity=zeros,
-            sprung_acceleration=zeros, plant_state=np.zeros(2 * self.model.n),
-            sea_velocity=None if self._sea_rate_states is None else zeros)
+        sea = ('sea_velocity',) if self._sea_rate_states is not None else ()
         try:
-            self.law.command(probe)
+            self.law.command(DamperState.zeros(self.model.n_suspensions,
+                                               ESTIMATED_SIGNALS + sea, 2 * self.model.n))
         except InputError as error:
             raise InputError(
                 'closed_loop', 'law', law_spec.get('law'),

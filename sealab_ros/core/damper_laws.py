@@ -97,6 +97,18 @@ class DamperState:
         return self.stroke.size
 
     @classmethod
+    def zeros(cls, n, signals=(), plant_states=0):
+        """Zeros in stroke, stroke_rate and the named ``signals`` of ``n`` suspensions (the
+        rest None), and ``plant_states`` zeros of plant_state if any: what a start-up check
+        feeds a law to learn whether it needs a signal a source lacks (its InputError names
+        the field)."""
+        zeros = np.zeros(n)
+        others = dict.fromkeys(signals, zeros)
+        if plant_states:
+            others['plant_state'] = np.zeros(plant_states)
+        return cls(stroke=zeros, stroke_rate=zeros, **others)
+
+    @classmethod
     def from_velocities(cls, stroke, sprung_velocity, unsprung_velocity, **others):
         """Build a state whose stroke rate is ``sprung_velocity - unsprung_velocity``."""
         v_s = _finite_vector('DamperState', 'sprung_velocity', sprung_velocity)

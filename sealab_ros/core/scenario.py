@@ -322,6 +322,13 @@ def startup_ramp(t, ramp_time):
 ESTIMATOR_FILTERS = ('auto', 'state', 'ukf', 'heave')
 
 
+def state_filter_kind(estimator_filter):
+    """``state_ukf.make_state_filter``'s kind for a state_estimator ``filter``: 'state' is the
+    linear 'kf'. The heave filter estimates one suspension only; where a whole state is needed
+    (the core's closed loop) the linear state filter stands in for it."""
+    return {'state': 'kf', 'heave': 'kf'}.get(estimator_filter, estimator_filter)
+
+
 def estimator_settings(scenario, model):
     """Which filter, IMUs and suspension the state estimator uses (scenario overrides, else
     defaults).

@@ -141,10 +141,7 @@ def off_cabin_suspensions(model):
 def probe_state(model, cabin_signals=True):
     """A DamperState with zeros in every signal both sources provide (for a start-up check);
     without ``cabin_signals`` only the strokes and stroke rates."""
-    n = model.n_suspensions
-    zeros = np.zeros(n)
-    derived = dict.fromkeys(CABIN_SIGNALS, zeros if cabin_signals else None)
-    return DamperState(stroke=zeros, stroke_rate=zeros, **derived)
+    return DamperState.zeros(model.n_suspensions, CABIN_SIGNALS if cabin_signals else ())
 
 
 class DamperController(SealabNode):

@@ -90,7 +90,8 @@ from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter, INVALID
 from sealab_ros.core.imu_model import PRESETS
-from sealab_ros.core.scenario import ESTIMATOR_FILTERS, design_sea_record, estimator_settings
+from sealab_ros.core.scenario import (ESTIMATOR_FILTERS, design_sea_record, estimator_settings,
+                                      state_filter_kind)
 from sealab_ros.nodes import topics
 from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParameterError,
@@ -194,7 +195,7 @@ class StateEstimator(SealabNode):
             _, u, ud, _ = design_sea_record(scenario, model)
             self.filter, chosen, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
-                kind={'state': 'kf'}.get(self.kind, self.kind), mounts=mounts,
+                kind=state_filter_kind(self.kind), mounts=mounts,
                 sea_ramp_time=scenario.ramp_time,
                 imu=scenario.imu_preset, stroke_noise_std=p['stroke_noise_std'],
                 accel_model_std=p['accel_model_std'], gyro_model_std=p['gyro_model_std'])
