@@ -43,7 +43,13 @@ The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaP
 and ``hx`` once per sigma point; here the sigma points are propagated through the core model
 all at once (NonlinearForces is vectorised over a leading axis, :class:`BatchUnscented
 KalmanFilter`) and the readings of all points computed at once for the update
-(:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). Process noise
+(:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). By default
+(UKF_TRANSFORM 'contact') neither step uses those sigma points: the Gaussian is carried
+through the process model and the readings by :mod:`~sealab_ros.core.contact_transform`,
+quadrature in the subspace the nonlinear forces read (:meth:`UnscentedStateFilter.
+nonlinear_subspace`) and central differences in the rest, because the unscented set sees
+each contact's kink only through the Cholesky columns' share of its immersion (the skids'
+wet fraction 0.80 / 0.68 against the truth's 0.73 / 0.63). Process noise
 is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: about 1.9 ms per
 5 ms step on sealab_three_wing (59 states with 20 anti-alias states, 119 sigma points; 1.65 ms
 without the roughness, whose wet share takes one more contact evaluation) on a 2-core
@@ -57,6 +63,7 @@ from filterpy.common import van_loan_discretization
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
 from sealab_ros.core import state_filter as sf
+from sealab_ros.core.contact_transform import ContactSubspaceTransform
 from sealab_ros.core.errors import InputError, require_range
 from sealab_ros.core.integrators import Integrator, foh_discretisation
 from sealab_ros.core.scenario import startup_ramp
@@ -93,6 +100,18 @@ UKF_DRIFT_FRACTION = 0.01
 #: Whether the IMUs' white noise is carried through the anti-alias states (coloured, as the
 #: sensor puts it out) rather than as white noise of the readings (R).
 ANTIALIAS_NOISE = True
+#: How the Gaussian is carried through the process model and the readings: 'contact'
+#: (contact_transform: quadrature in the contacts' and end stops' subspace, the rest by central
+#: differences) or 'unscented' (Merwe's scaled sigma points on the whole state). sealab_cruise
+#: at 5 kn, seeds 1-3, 30 s, after 10 s: NEES (dim 20) 36.0 / 28.2 / 44.6 against 58.8 / 55.7 /
+#: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 2.9-3.4 mm against 4.0-5.0,
+#: the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626 (unscented 0.80 /
+#: 0.68); docs/estimator.md item 12.
+UKF_TRANSFORMS = ('contact', 'unscented')
+UKF_TRANSFORM = 'contact'
+#: Quadrature points of the 'contact' transform: 128 read NEES 47 / 31 / 47 and heave errors up
+#: to 7.3 mm, 512 and 1024 agree (36 / 28 / 44).
+CONTACT_POINTS = 512
 
 
 def lift_off_fraction(model, u, ud, dt):
@@ -221,6 +240,10 @@ class UnscentedStateFilter(sf.StateFilter):
         self.sea_ramp_time = require_range(_SOURCE, 'sea_ramp_time',
                                            kwargs.pop('sea_ramp_time', 0.0), low=0.0,
                                            high=3600.0, unit='s')
+        self.transform = kwargs.pop('transform', UKF_TRANSFORM)
+        if self.transform not in UKF_TRANSFORMS:
+            raise InputError(_SOURCE, 'transform', self.transform,
+                             f'must be one of {UKF_TRANSFORMS}')
         roughness = kwargs.pop('probe_roughness', 0.0)
         allowed = f'must be one or {model.n_probes} finite values >= 0 (m/s), one per probe'
         try:
@@ -298,6 +321,22 @@ class UnscentedStateFilter(sf.StateFilter):
             return np.zeros(self.n_imu_rows)
         wet = np.clip(weights @ self.contacts_wet(X), 0.0, 1.0)
         return (self._rough_gain ** 2) @ wet
+
+    def nonlinear_subspace(self):
+        """(m, dim_x) T: the linear combinations of the state the nonlinear forces read
+        (NonlinearForces): each lift-off contact's clearance ``G q + H u`` and its rate, and,
+        where the suspensions have end stops, each stroke and its rate."""
+        m, p = self.model, self.model.n_probes
+        pairs = [(m.con_G[m.con_lift_off], m.con_H[m.con_lift_off, :p])]
+        if self.nonlinear.has_stops:
+            pairs.append((m.sus_G, m.sus_H[:, :p]))
+        rows = []
+        for G, H in pairs:
+            for motion, sea in ((self.slice_q, self.slice_u), (self.slice_v, self.slice_ud)):
+                R = np.zeros((len(G), self.dim_x))
+                R[:, motion], R[:, sea] = G, H
+                rows.append(R)
+        return np.vstack(rows)
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
@@ -493,6 +532,8 @@ class UnscentedStateFilter(sf.StateFilter):
         finally:
             self.initial = chosen
         self._rough_var = np.zeros(self.n_imu_rows)
+        T = self.nonlinear_subspace() if self.transform == 'contact' else np.zeros((0, 0))
+        self._contact = ContactSubspaceTransform(T, CONTACT_POINTS) if len(T) else None
         ukf.R = self.R.copy()
         _, ukf.Q, _ = self.transition(self.dt)
         self.kf = ukf
@@ -526,7 +567,12 @@ class UnscentedStateFilter(sf.StateFilter):
                 Q[aa, aa] += np.kron(np.diag(self._rough_var),
                                      np.outer(self.aa_B, self.aa_B))
             ukf.Q = Q
-            ukf.predict(dt=dt)
+            if self._contact is None:
+                ukf.predict(dt=dt)
+            else:
+                X = self._contact.points(ukf.x, ukf.P)
+                ukf.x, P, _ = self._contact.moments(X, self.propagate(X, dt))
+                ukf.P = P + Q
         else:
             # First call: no prediction, the sigma points of the prior are the update's, their
             # anti-alias states at the steady state of their own readings.
@@ -541,12 +587,19 @@ class UnscentedStateFilter(sf.StateFilter):
                 # The filtered sensor noise already in the states at the start.
                 ukf.P[aa, aa] += self._antialias_start_noise()
         z, used = self.measurement_vector(imu, strokes)
-        self._rough_var = self.roughness_variance(ukf.sigmas_f, ukf.Wm)
+        if self._contact is None:
+            X, weights = ukf.sigmas_f, ukf.Wm
+        else:
+            # The prior's own points: the process model's do not sample it as the transform
+            # does.
+            X = self._contact.points(ukf.x, ukf.P)
+            weights = self._contact.quadrature_weights
+        self._rough_var = self.roughness_variance(X, weights)
         if used.any():
             R = self.R.copy()
             k = np.arange(self.n_imu_rows)
             R[k, k] += (self.aa_D ** 2 if self.antialias_states else 1.0) * self._rough_var
-            self._update(z[used], self.readings(ukf.sigmas_f)[:, used], R[np.ix_(used, used)])
+            self._update(z[used], X, self.readings(X)[:, used], R[np.ix_(used, used)])
             y = ukf.y
             with np.errstate(over='ignore', invalid='ignore'):
                 self.last_nis = float(y @ np.linalg.solve(ukf.S, y))
@@ -558,15 +611,20 @@ class UnscentedStateFilter(sf.StateFilter):
         self.steps += 1
         return self.x
 
-    def _update(self, z, sigmas_h, R):
-        """The unscented update (filterpy's unscented transform and cross-covariance) with
-        the considered states' gain rows at zero (Schmidt): ``P - K Pxz' - Pxz K' + K S K'``
-        holds for any gain. A scale factor trades against the unknown amplitude of the sea
-        (state_filter, sensor_error_update); estimated, sealab_cruise's hull z scale factor
-        went 1.6 % off at e^2/P 850."""
+    def _update(self, z, X, sigmas_h, R):
+        """The update from the readings sigmas_h at points X (the contact transform's
+        moments, or filterpy's unscented transform and cross-covariance) with the considered
+        states' gain rows at zero (Schmidt): ``P - K Pxz' - Pxz K' + K S K'`` holds for any
+        gain. A scale factor trades against the unknown amplitude of the sea (state_filter,
+        sensor_error_update); estimated, sealab_cruise's hull z scale factor went 1.6 % off
+        at e^2/P 850."""
         ukf = self.kf
-        zp, S = unscented_transform(sigmas_h, ukf.Wm, ukf.Wc, R)
-        Pxz = ukf.cross_variance(ukf.x, zp, ukf.sigmas_f, sigmas_h)
+        if self._contact is None:
+            zp, S = unscented_transform(sigmas_h, ukf.Wm, ukf.Wc, R)
+            Pxz = ukf.cross_variance(ukf.x, zp, X, sigmas_h)
+        else:
+            zp, S, Pxz = self._contact.moments(X, sigmas_h)
+            S = S + R
         K = np.linalg.solve(S, Pxz.T).T
         K[self.considered_states] = 0.0
         y = z - zp
