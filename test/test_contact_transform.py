@@ -71,3 +71,19 @@ def test_moments_of_a_linear_map_plus_a_kink_in_the_subspace():
 def test_a_transform_needs_a_subspace():
     with pytest.raises(InputError, match='T'):
         ContactSubspaceTransform(np.zeros((0, 4)))
+
+
+def test_a_rotated_quadrature_keeps_the_linear_moments_and_changes_every_call():
+    mu, P = random_gaussian(12, seed=4)
+    T = np.random.default_rng(5).standard_normal((3, 12))
+    tr = ContactSubspaceTransform(T, n_points=64, rotate=True, seed=7)
+    X1, X2 = tr.points(mu, P), tr.points(mu, P)
+    assert not np.allclose(X1[:64], X2[:64])
+    np.testing.assert_allclose(X1[64:], X2[64:])          # the remainder's points do not turn
+    for X in (X1, X2):
+        mean, cov, cross = tr.moments(X, X @ T.T)
+        np.testing.assert_allclose(mean, T @ mu, atol=1e-10)
+        np.testing.assert_allclose(cov, T @ P @ T.T, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(cross, P @ T.T, rtol=1e-9, atol=1e-10)
+    again = ContactSubspaceTransform(T, n_points=64, rotate=True, seed=7)
+    np.testing.assert_allclose(again.points(mu, P), X1)   # the same sequence from the seed

@@ -35,6 +35,7 @@ STROKE_NOISE = 0.001        # scenario default stroke_noise_std (m)
 ACCEL_NOISE = 0.1           # the estimator's default accel_noise for the default scenario
 WAIT = 20.0                 # s, upper bound of any DDS wait
 STEP_WAIT = 5.0             # s, upper bound for one lockstep answer
+MATCH_SETTLE = 0.5          # s after a match is seen, for the other side to see it too
 CABIN_IMU, UNSPRUNG_IMU, SUSPENSION = 'platform_imu', 'pontoon_left_imu', 'suspension_left'
 SUSPENSIONS = ['suspension_left', 'suspension_right']
 C_NOMINAL, C_MIN, C_MAX = 294.0, 40.0, 600.0
@@ -325,6 +326,10 @@ def wait_matched(peer, publishers, subscribed_topics, proc):
             all(peer.subscriptions[t].get_publisher_count() > 0 for t in subscribed_topics)
     if not wait_for(matched, WAIT):
         raise AssertionError(f'no DDS match within {WAIT} s; node output:\n{proc.text()}')
+    # Each side sees the match on its own: the counts above are the writers' view of the
+    # node's readers and the readers' view of its writers, and the node's own view can come a
+    # moment later (CI of 67705d4: the first stamp's answer never came, 5 s after the match).
+    time.sleep(MATCH_SETTLE)
 
 
 def stamp_of(msg):

@@ -14,8 +14,8 @@ This transform splits x into its conditional mean given s and an independent rem
     x = mu + K (s - mu_s) + d,   K = P T' S^-1,   S = T P T',   d ~ N(0, P - K S K')
 
 * s by quadrature: ``n_points`` moment-matched normal draws (scrambled Sobol, antithetic,
-  whitened so that their sample mean is 0 and their sample covariance I exactly), carried to
-  x by ``mu + K (s - mu_s)``;
+  whitened so that their sample mean is 0 and their sample covariance I exactly), turned by
+  a fresh random rotation at every call (``rotate``), carried to x by ``mu + K (s - mu_s)``;
 * d by central differences (Norgaard, Poulsen and Ravn 2000, step ``h`` in sigmas) along the
   columns c_j of ``(I - K T) L`` (P = L L'), which leave s where it is: ``mu +- h c_j``.
 
@@ -61,7 +61,7 @@ class ContactSubspaceTransform:
     probability over the points (the share of them in which a contact is wet).
     """
 
-    def __init__(self, T, n_points=256, h=1.0, seed=0):
+    def __init__(self, T, n_points=256, h=1.0, seed=0, rotate=True):
         self.T = np.asarray(T, float)
         if self.T.ndim != 2 or not len(self.T):
             raise InputError(_SOURCE, 'T', np.shape(T), 'must be (m, n) with m >= 1')
@@ -69,6 +69,15 @@ class ContactSubspaceTransform:
         self.n_points = int(n_points)
         self.h = float(h)
         self.z = moment_matched_normals(self.n_points, self.m, seed)
+        # A fresh random rotation of the set at every call keeps its moments exact and turns
+        # the quadrature's error from a bias that repeats every step into noise.
+        self._rng = np.random.default_rng(seed) if rotate else None
+
+    def _quadrature_set(self):
+        if self._rng is None:
+            return self.z
+        Q, R = np.linalg.qr(self._rng.standard_normal((self.m, self.m)))
+        return self.z @ (Q * np.sign(np.diag(R)))      # Haar-distributed (Mezzadri 2007)
 
     @property
     def n_total(self):
@@ -81,7 +90,7 @@ class ContactSubspaceTransform:
         S = self.T @ PT
         Ls = np.linalg.cholesky(S)
         # mu + K (s - mu_s) with s - mu_s = Ls z:  K Ls = P T' Ls^-T.
-        quadrature = mu + self.z @ np.linalg.solve(Ls, PT.T)
+        quadrature = mu + self._quadrature_set() @ np.linalg.solve(Ls, PT.T)
         L = np.linalg.cholesky(P)
         C = self.h * (L - np.linalg.solve(S, PT.T).T @ (self.T @ L))
         return np.vstack([quadrature, mu + C.T, mu - C.T, mu[None, :]])

@@ -103,15 +103,19 @@ ANTIALIAS_NOISE = True
 #: How the Gaussian is carried through the process model and the readings: 'contact'
 #: (contact_transform: quadrature in the contacts' and end stops' subspace, the rest by central
 #: differences) or 'unscented' (Merwe's scaled sigma points on the whole state). sealab_cruise
-#: at 5 kn, seeds 1-3, 30 s, after 10 s: NEES (dim 20) 36.0 / 28.2 / 44.6 against 58.8 / 55.7 /
-#: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 2.9-3.4 mm against 4.0-5.0,
+#: at 5 kn, seeds 1-3, 30 s, after 10 s: NEES (dim 20) 37.2 / 29.6 / 42.4 against 58.8 / 55.7 /
+#: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 3.1-3.5 mm against 4.0-5.0,
 #: the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626 (unscented 0.80 /
 #: 0.68); docs/estimator.md item 12.
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'contact'
-#: Quadrature points of the 'contact' transform: 128 read NEES 47 / 31 / 47 and heave errors up
-#: to 7.3 mm, 512 and 1024 agree (36 / 28 / 44).
-CONTACT_POINTS = 512
+#: Quadrature points of the 'contact' transform, and whether the set turns by a random
+#: rotation every call. Fixed, 128 read NEES 47 / 31 / 47 and heave errors up to 7.3 mm, 256
+#: 40.6 on seed 1 (5.0 mm), 512 and 1024 agree (36 / 28 / 44); 256 redrawn every step 37 /
+#: 29 / 43, 256 rotated 37.2 / 29.6 / 42.4 (heave 3.1-3.5 mm) at 0.8 of 512's cost (10 kn,
+#: seeds 1 / 3: 249 / 196, heave 26 / 53 mm, against 512 fixed 294 / 243 and 36 / 63 mm).
+CONTACT_POINTS = 256
+CONTACT_ROTATE = True
 
 
 def lift_off_fraction(model, u, ud, dt):
@@ -533,7 +537,8 @@ class UnscentedStateFilter(sf.StateFilter):
             self.initial = chosen
         self._rough_var = np.zeros(self.n_imu_rows)
         T = self.nonlinear_subspace() if self.transform == 'contact' else np.zeros((0, 0))
-        self._contact = ContactSubspaceTransform(T, CONTACT_POINTS) if len(T) else None
+        self._contact = ContactSubspaceTransform(
+            T, CONTACT_POINTS, rotate=CONTACT_ROTATE) if len(T) else None
         ukf.R = self.R.copy()
         _, ukf.Q, _ = self.transition(self.dt)
         self.kf = ukf
