@@ -26,7 +26,7 @@ from sealab_ros.core.simulate import simulate  # noqa: E402
 CASES = (('sealab_three_wing', 'sealab_cruise', {'wind_speed_kn': 5.0}),
          ('rescue_catamaran', 'default', {'hs': 0.15}))
 FILTERS = (('KF', 'kf', {}), ('UKF', 'ukf', {}),
-           ('UKF, unscented transform', 'ukf', {'transform': 'unscented'}),
+           ('UKF, contact transform', 'ukf', {'transform': 'contact'}),
            ('UKF, no rate roughness', 'ukf', {'probe_roughness': 0.0}),
            ('UKF, no anti-alias states', 'ukf', {'antialias_states': False}))
 

@@ -198,11 +198,11 @@ ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf'}
 ENSEMBLE_STATUS = {
     'sealab_three_wing': 'UKF ensemble (8 x 30 s, told of the start-up ramp as the node '
-                         'tells it), contact transform: NEES 31.1 (dim 20), 29.3 % of steps in '
-                         'its band (60.5 and 0 % with the unscented transform, the motion '
-                         'block now 5.9-7.0 of 8, the excess in the hull accelerometer z bias, '
-                         'e^2/P 23-29); NIS 4.84, 53.8 % in band (5.48, 74 % unscented: the '
-                         'sea rate roughness is counted in the rate state as well)',
+                         'tells it): NEES 60.5 (dim 20), 0 % of steps in its band (88 not told '
+                         'of the ramp, when the hull accelerometer biases were learnt wrong in '
+                         'it, e^2/P 15 and 18, now 4.9 and 1.6); NIS 5.48, 74 % in band (the '
+                         'sea rate roughness is counted in the rate state as well): skids '
+                         'lifting off, the absolute heave a few mm off and over-confident',
 }
 _ENSEMBLES = {}
 
@@ -634,8 +634,7 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
         chosen = 'ukf' if fraction > state_ukf.LIFT_OFF_FRACTION else 'kf'
         print(f'\n{vessel}: lift-off fraction {fraction:.3f} -> {chosen}')
         assert chosen == expected
-    # On the rescue catamaran (contacts wet) the UKF tracks as well (8 s: 3.7 mm against the
-    # linear filter's 7.2 mm with the contact transform), at eight times the cost.
+    # On the rescue catamaran (contacts wet) the UKF is the linear filter's equal, and dearer.
     model, result, out, _, _, ukf_cost = filtered_run('rescue_catamaran', 8.0, 'ukf')
     _, _, kf_out, _, _, kf_cost = filtered_run('rescue_catamaran', 8.0, 'kf')
     cabin = model.dof_index('platform.heave')
@@ -648,21 +647,16 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert np.all(np.isfinite(out.x))
     assert err < 0.5 * rms
     assert ukf_cost > kf_cost
-    # In the default scenario (Hs 0.42 m: contacts dry 49 % of the linear response's time)
-    # both track. With the unscented transform the linear filter was the better one (30 s,
-    # seeds 1-3, after 10 s: 13.2 against 42.7 mm); with the contact transform the UKF is
-    # (15 s, after 5 s: 13.8 against 15.3 mm). The choice stays the linear filter's: on the
-    # 0.8 Hz impact sea the UKF, told of the ramp as the node runs it, still diverges (its
-    # median NIS 146 at 9.4 s; docs/estimator.md item 12).
+    # In the default scenario (Hs 0.42 m: contacts dry 49 % of the linear response's time) the
+    # linear filter is the better one (30 s, seeds 1-3, after 10 s: 13.2 against 42.7 mm;
+    # 62.2 mm before the UKF read the sea's rate roughness as noise of the contact readings).
     errors = {}
     for kind in ('kf', 'ukf'):
         model, result, out = default_scenario_run(kind, 15.0)
-        heave = model.dof_index('platform.heave')
-        errors[kind] = out.rms_error(heave, 5.0)
-    rms = float(np.std(result.q[result.t >= 5.0, heave]))
+        errors[kind] = out.rms_error(model.dof_index('platform.heave'), 5.0)
     print(f'default scenario, 15 s: heave rms error KF {errors["kf"] * 1e3:.1f} mm, UKF '
-          f'{errors["ukf"] * 1e3:.1f} mm of {rms * 1e3:.1f} mm')
-    assert errors['ukf'] < 0.25 * rms and errors['kf'] < 0.25 * rms
+          f'{errors["ukf"] * 1e3:.1f} mm')
+    assert errors['kf'] < errors['ukf']
 
 
 def default_scenario_run(kind, duration):
@@ -672,11 +666,11 @@ def default_scenario_run(kind, duration):
 
 
 @pytest.mark.xfail(strict=True, reason='UKF on sealab_three_wing at cruise: stable (30 s, '
-                   'seed 3, after 10 s: NEES 42.4 of dim 20, NIS 4.81 of dim 7, with the '
-                   'contact transform; 66 and 5.59 unscented), but the absolute heave is off by '
-                   'a few mm (heave rms error 2.5 mm of 5.1 mm in the first 6 s, the sea '
-                   'ramping in; 5.9 mm unscented; 3.2 mm after 10 s of 30): the sea under the '
-                   'skids is known only while they are wet')
+                   'seed 3, after 10 s: NEES 66 of dim 20, NIS 5.59 of dim 7), but the '
+                   'absolute heave is off by a few mm (heave rms error 5.9 mm of 5.1 mm in the '
+                   'first 6 s, the sea ramping in, 7.3 mm not told of the ramp; 5.0 mm after '
+                   '10 s of 30) with its variance far below that: the sea under the skids is '
+                   'known only while they are wet')
 def test_ukf_tracks_sealab_three_wing_with_skids_lifting_off():
     model, result, out, chosen, _, per_step = filtered_run('sealab_three_wing', 6.0, 'auto')
     assert chosen == 'ukf'
@@ -1134,12 +1128,10 @@ def test_the_ukf_diverging_on_the_impact_sea_is_a_fault():
     at 20.5 s; at 7.7 s before it read the sea's rate roughness as noise) with its heave still
     below the absurd bound; fault() says so, so the node resets it and publishes no such
     estimate."""
-    # Not told of the ramp, with the unscented transform: the case the ratio was set on. Told
-    # of it, as the node runs it, that UKF is caught at 8.96 s by the absurd bound instead
-    # (roll -1.49 rad, std 9e-5). The contact transform does not diverge there in 22 s.
+    # Not told of the ramp, the case the ratio was set on. Told of it, as the node runs it,
+    # the UKF is caught at 8.96 s by the absurd bound instead (roll -1.49 rad, std 9e-5).
     model, result, filt, sensors, _, _ = scenario_filter('rescue_impact_large_heave', 22.0,
-                                                         'ukf', told_of_ramp=False,
-                                                         transform='unscented')
+                                                         'ukf', told_of_ramp=False)
     mounts = filt.mounts
     readings, strokes = sensors.read_record(result)
     cabin = model.dof_index('platform.heave')
@@ -1191,7 +1183,7 @@ def test_probe_rate_roughness_is_the_rate_a_step_mean_does_not_hold():
 def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     """Each skid accelerometer reads its contact's damping times the probe's rate roughness
     per unit force of the skid; the keels reach the hull z. The noise counts in proportion to
-    the points in which the contact is wet, and without it the filter diverges at 10 kn."""
+    the sigma points in which the contact is wet, and the filter is better for it."""
     from sealab_ros.core import state_ukf
     sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 20.0,
                                                                     seed=3)
@@ -1229,32 +1221,23 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     with pytest.raises(InputError, match='probe_roughness'):
         state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt, kind='ukf',
                                     mounts=mounts, imu=sc.imu_preset, probe_roughness=-1.0)
-    # What it is for: at the shipped 10 kn the filter that takes the readings as exact
-    # diverges (15 s, seed 3, after 8 s: 4.4 m against 48.8 mm of 252 mm). At 5 kn it costs a
-    # little heave (4.2-4.4 mm without, 3.2-3.5 mm with: seeds 1 and 3; docs/estimator.md
-    # item 12).
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run(
-        'sealab_cruise', 15.0, seed=3)
-    assert sc.sea['wind_speed_kn'] == 10.0
+    # Over the same run (seed 3, 5 kn, after 8 s) the filter that reads the roughness as
+    # noise is the better one, in the heave, the heave rate and its consistency.
     cabin = model.dof_index(model.spec.cabin + '.heave')
-    errors = {}
-    for label, options in (('rough', {}), ('exact', {'probe_roughness': 0.0})):
-        f, _, _ = state_ukf.make_state_filter(
-            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
-            sea_ramp_time=sc.ramp_time, **options)
+    figures = {}
+    for label, f in filters.items():
         sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
                                     stroke_noise_std=sc.stroke_noise_std,
                                     stroke_range=(f.stroke_low, f.stroke_high))
-        with np.errstate(all='ignore'):
-            out = sf.run_filter_offline(f, result, sensors)
-            errors[label] = out.rms_error(cabin, 8.0)
-    rms = float(np.std(result.q[result.t >= 8.0, cabin]))
-    print(f'\nsealab_cruise 10 kn, seed 3, 15 s, after 8 s: heave rms error with the '
-          f'roughness {errors["rough"] * 1e3:.1f} mm, without {errors["exact"] * 1e3:.4g} mm, '
-          f'of {rms * 1e3:.0f} mm')
-    assert errors['rough'] < 0.5 * rms
-    assert not errors['exact'] < 5.0 * errors['rough']      # NaN (diverged) counts
+        out = sf.run_filter_offline(f, result, sensors)
+        sel = result.t >= 8.0
+        figures[label] = (out.rms_error(cabin, 8.0), out.rms_error(model.n + cabin, 8.0),
+                          float(out.nees[sel].mean()))
+    print(f'\nsealab 5 kn, 20 s: heave error, rate error, NEES: with the roughness '
+          f'{figures["rough"]}, without {figures["exact"]}')
+    assert figures['rough'][0] < figures['exact'][0]
+    assert figures['rough'][1] < figures['exact'][1]
+    assert figures['rough'][2] < figures['exact'][2]
 
 
 def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario():
@@ -1329,10 +1312,50 @@ def test_the_ukf_told_of_the_sea_ramp_does_not_expect_crests_that_are_not_there(
     print(f'\nsealab_cruise 10 kn: hull heave rms error in the ramp / after 8 s: not told '
           f'{np.round(np.array(errors[0.0]) * 1e3, 1)} mm, told '
           f'{np.round(np.array(errors[sc.ramp_time]) * 1e3, 1)} mm')
-    # Contact transform: 48.4 / 90.9 mm not told, 17.7 / 48.8 mm told (unscented: 126 / 183
-    # and 22 / 23 mm).
-    assert errors[sc.ramp_time][0] < 0.5 * errors[0.0][0]
-    assert errors[sc.ramp_time][1] < 0.7 * errors[0.0][1]
+    assert errors[sc.ramp_time][0] < 0.25 * errors[0.0][0]
+    assert errors[sc.ramp_time][1] < 0.5 * errors[0.0][1]
     with pytest.raises(InputError, match='sea_ramp_time'):
         state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt, kind='ukf',
                                     mounts=mounts, imu=sc.imu_preset, sea_ramp_time=-1.0)
+
+
+def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
+    """transform='contact' (core/contact_transform.py, docs/estimator.md item 12): the same UKF
+    with quadrature in the contacts' subspace. sealab at 5 kn, seed 1, 20 s, after 10 s."""
+    figures = {}
+    for transform in ('unscented', 'contact'):
+        model, result, filt, sensors, _, _ = scenario_filter('sealab_three_wing', 20.0, 'ukf',
+                                                             seed=1, transform=transform)
+        assert filt.transform == transform
+        out = sf.run_filter_offline(filt, result, sensors)
+        sel = result.t >= SETTLE
+        heave = model.dof_index(model.spec.cabin + '.heave')
+        figures[transform] = (float(out.nees[sel].mean()), float(out.nis[sel].mean()),
+                              out.rms_error(heave, SETTLE))
+    print(f'\nsealab 5 kn, seed 1, 20 s: NEES / NIS / heave error: unscented '
+          f'{figures["unscented"]}, contact {figures["contact"]}')
+    assert figures['contact'][0] < 0.8 * figures['unscented'][0]
+    assert figures['contact'][2] < 1.2 * figures['unscented'][2]
+    with pytest.raises(InputError, match='transform'):
+        scenario_filter('sealab_three_wing', 1.0, 'ukf', transform='cubature')
+
+
+@pytest.mark.xfail(strict=True, reason='the contact transform diverges in the closed loop with '
+                   'a switching damper (sealab 5 kn, skyhook on-off from the estimate: '
+                   'heave-rate error 0.27 m/s over 12 s, 10 m/s over 20 s, its median NIS '
+                   '5 -> 26 in 6 s; the '
+                   'unscented transform 10 mm/s): the commanded damping beyond nominal is an '
+                   'explicit force in the UKF, stiff at c_max, where its tighter covariance '
+                   'does not cover it')
+def test_the_contact_transform_holds_in_the_closed_loop_with_a_switching_damper():
+    from sealab_ros.core import closed_loop as cl
+    sc = dataclasses.replace(load_scenario('sealab_cruise'), duration=12.0,
+                             sea={**load_scenario('sealab_cruise').sea, 'wind_speed_kn': 5.0})
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    f, _ = cl.run_law(model, {'law': 'skyhook_on_off'}, 'estimate', t, u, ud, sc.control_every,
+                      sc.internal_dt, since=sc.ramp_time + 2.0, scenario=sc, seed=sc.seed,
+                      filter_args={'transform': 'contact'})
+    print(f'\ncontact transform, skyhook on-off from the estimate: heave-rate error '
+          f'{f.heave_rate_error * 1e3:.1f} mm/s')
+    assert f.heave_rate_error < 0.05

@@ -238,11 +238,13 @@ def run_passive(model, t, u, ud, damping=None, since=0.0, output_every=10):
 
 
 def run_law(model, law_spec, source, t, u, ud, control_every, internal_dt, since=0.0,
-            scenario=None, bandwidth_hz=None, seed=0, output_every=10, filter_kind=None):
-    """Figures of a closed-loop run of a law from ``source`` ('truth' or 'estimate')."""
+            scenario=None, bandwidth_hz=None, seed=0, output_every=10, filter_kind=None,
+            filter_args=None):
+    """Figures of a closed-loop run of a law from ``source`` ('truth' or 'estimate');
+    ``filter_args``: options of the state filter (make_state_filter)."""
     controller = Controller(model, law_spec, source, t, u, ud, control_every, internal_dt,
                             scenario=scenario, bandwidth_hz=bandwidth_hz, seed=seed,
-                            filter_kind=filter_kind)
+                            filter_kind=filter_kind, filter_args=filter_args)
     result = simulate(model, t, u, ud, controller=controller, control_every=control_every,
                       output_every=output_every)
     return figures(result, since, controller.estimates), result

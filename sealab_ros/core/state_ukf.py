@@ -43,8 +43,8 @@ The filter is ``filterpy.kalman.UnscentedKalmanFilter`` with ``MerweScaledSigmaP
 and ``hx`` once per sigma point; here the sigma points are propagated through the core model
 all at once (NonlinearForces is vectorised over a leading axis, :class:`BatchUnscented
 KalmanFilter`) and the readings of all points computed at once for the update
-(:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). By default
-(UKF_TRANSFORM 'contact') neither step uses those sigma points: the Gaussian is carried
+(:meth:`UnscentedStateFilter._update`, filterpy's unscented transform). With
+``transform='contact'`` neither step uses those sigma points: the Gaussian is carried
 through the process model and the readings by :mod:`~sealab_ros.core.contact_transform`,
 quadrature in the subspace the nonlinear forces read (:meth:`UnscentedStateFilter.
 nonlinear_subspace`) and central differences in the rest, because the unscented set sees
@@ -107,8 +107,14 @@ ANTIALIAS_NOISE = True
 #: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 3.1-3.5 mm against 4.0-5.0,
 #: the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626 (unscented 0.80 /
 #: 0.68); docs/estimator.md item 12.
+#: Not the default: in the closed loop with a switching damper it diverges where the unscented
+#: transform holds (sealab 5 kn, skyhook on-off from the estimate, 20 s: heave-rate error 10.3
+#: m/s against 10.4 mm/s; its median NIS climbs 5 -> 26 in 6 s, the unscented one's 5 -> 14).
+#: The commanded damping beyond the nominal is an explicit force in Q_nl, stiff at c_max (4 ms
+#: on a skid against the 5 ms step); with it in the linear part (as the linear filter has it)
+#: the contact transform is to be tried again (docs/estimator.md item 12).
 UKF_TRANSFORMS = ('contact', 'unscented')
-UKF_TRANSFORM = 'contact'
+UKF_TRANSFORM = 'unscented'
 #: Quadrature points of the 'contact' transform, and whether the set turns by a random
 #: rotation every call. Fixed, 128 read NEES 47 / 31 / 47 and heave errors up to 7.3 mm, 256
 #: 40.6 on seed 1 (5.0 mm), 512 and 1024 agree (36 / 28 / 44); 256 redrawn every step 37 /
