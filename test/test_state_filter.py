@@ -1344,9 +1344,9 @@ def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
                    'a switching damper (sealab 5 kn, skyhook on-off from the estimate: '
                    'heave-rate error 0.27 m/s over 12 s, 10 m/s over 20 s, its median NIS '
                    '5 -> 26 in 6 s; the '
-                   'unscented transform 10 mm/s): the commanded damping beyond nominal is an '
-                   'explicit force in the UKF, stiff at c_max, where its tighter covariance '
-                   'does not cover it')
+                   'unscented transform 10 mm/s, its NIS 5 -> 14 with twice the covariance; '
+                   'a constant 20 kN s/m holds; not the explicit damping force\'s stiffness, 1 '
+                   'ms sub-steps diverge as well): the cause is not found')
 def test_the_contact_transform_holds_in_the_closed_loop_with_a_switching_damper():
     from sealab_ros.core import closed_loop as cl
     sc = dataclasses.replace(load_scenario('sealab_cruise'), duration=12.0,

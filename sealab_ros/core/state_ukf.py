@@ -110,9 +110,8 @@ ANTIALIAS_NOISE = True
 #: Not the default: in the closed loop with a switching damper it diverges where the unscented
 #: transform holds (sealab 5 kn, skyhook on-off from the estimate, 20 s: heave-rate error 10.3
 #: m/s against 10.4 mm/s; its median NIS climbs 5 -> 26 in 6 s, the unscented one's 5 -> 14).
-#: The commanded damping beyond the nominal is an explicit force in Q_nl, stiff at c_max (4 ms
-#: on a skid against the 5 ms step); with it in the linear part (as the linear filter has it)
-#: the contact transform is to be tried again (docs/estimator.md item 12).
+#: At a constant 20 kN s/m it holds; not the explicit damping force's stiffness (1 ms sub-steps
+#: diverge as well) nor the subspace's conditioning (docs/estimator.md item 12).
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'unscented'
 #: Quadrature points of the 'contact' transform, and whether the set turns by a random
