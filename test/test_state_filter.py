@@ -1349,8 +1349,8 @@ def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
                    'ms sub-steps diverge as well): the cause is not found')
 def test_the_contact_transform_holds_in_the_closed_loop_with_a_switching_damper():
     from sealab_ros.core import closed_loop as cl
-    sc = dataclasses.replace(load_scenario('sealab_cruise'), duration=12.0,
-                             sea={**load_scenario('sealab_cruise').sea, 'wind_speed_kn': 5.0})
+    sc = load_scenario('sealab_cruise')
+    sc = dataclasses.replace(sc, duration=12.0, sea={**sc.sea, 'wind_speed_kn': 5.0})
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     f, _ = cl.run_law(model, {'law': 'skyhook_on_off'}, 'estimate', t, u, ud, sc.control_every,

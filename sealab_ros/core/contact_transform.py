@@ -72,6 +72,10 @@ class ContactSubspaceTransform:
         # A fresh random rotation of the set at every call keeps its moments exact and turns
         # the quadrature's error from a bias that repeats every step into noise.
         self._rng = np.random.default_rng(seed) if rotate else None
+        #: (n_total,) a probability over the points: the quadrature's alone (the share of them
+        #: in which a contact is wet).
+        self.quadrature_weights = np.zeros(self.n_total)
+        self.quadrature_weights[:self.n_points] = 1.0 / self.n_points
 
     def _quadrature_set(self):
         if self._rng is None:
@@ -107,10 +111,3 @@ class ContactSubspaceTransform:
         C = (X[N:N + n] - X[N + n:N + 2 * n]) / (2.0 * h)
         cross = (X[:N] - X[-1]).T @ dq / N + C.T @ D
         return mean, cov, cross
-
-    @property
-    def quadrature_weights(self):
-        """(n_total,) weights of a probability over the points: the quadrature's alone."""
-        w = np.zeros(self.n_total)
-        w[:self.n_points] = 1.0 / self.n_points
-        return w
