@@ -1340,14 +1340,10 @@ def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
         scenario_filter('sealab_three_wing', 1.0, 'ukf', transform='cubature')
 
 
-@pytest.mark.xfail(strict=True, reason='the contact transform diverges in the closed loop with '
-                   'a switching damper (sealab 5 kn, skyhook on-off from the estimate: '
-                   'heave-rate error 0.27 m/s over 12 s, 10 m/s over 20 s, its median NIS '
-                   '5 -> 26 in 6 s; the '
-                   'unscented transform 10 mm/s, its NIS 5 -> 14 with twice the covariance; '
-                   'a constant 20 kN s/m holds; not the explicit damping force\'s stiffness, 1 '
-                   'ms sub-steps diverge as well): the cause is not found')
 def test_the_contact_transform_holds_in_the_closed_loop_with_a_switching_damper():
+    # It diverged (heave-rate error 0.27 m/s over 12 s, 10 m/s over 20 s) while the filter's
+    # IMU model took the sample at each switch with the new damping: see
+    # test_the_imu_sample_at_a_damper_switch_is_read_with_the_damping_before_it.
     from sealab_ros.core import closed_loop as cl
     sc = load_scenario('sealab_cruise')
     sc = dataclasses.replace(sc, duration=12.0, sea={**sc.sea, 'wind_speed_kn': 5.0})
@@ -1358,4 +1354,75 @@ def test_the_contact_transform_holds_in_the_closed_loop_with_a_switching_damper(
                       filter_args={'transform': 'contact'})
     print(f'\ncontact transform, skyhook on-off from the estimate: heave-rate error '
           f'{f.heave_rate_error * 1e3:.1f} mm/s')
-    assert f.heave_rate_error < 0.05
+    assert f.heave_rate_error < 0.02
+
+
+class RandomOnOff:
+    """A stand-in damper law that sets each damper to c_min or c_max at random every period:
+    the roughest damping a semi-active damper can give the filter's model."""
+
+    def __init__(self, model, seed):
+        self.c_min, self.c_max = model.sus_c_min, model.sus_c_max
+        self.rng = np.random.default_rng(seed)
+
+    def command(self, state):
+        return np.where(self.rng.random(len(self.c_min)) < 0.5, self.c_min, self.c_max)
+
+
+def under_random_switching(scenario, duration, seed=5, since=2.0, semi_active=True, **sea):
+    """(median NIS after ``since``, dim_z, cabin heave-rate rms error) of the state filter the
+    closed loop builds from the estimate, told the applied damping, while RandomOnOff drives
+    the plant's dampers (through their 15 Hz lag)."""
+    from sealab_ros.core import closed_loop as cl
+    sc = load_scenario(scenario)
+    sc = dataclasses.replace(sc, duration=duration, **({'sea': {**sc.sea, **sea}} if sea else {}))
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    law = {'law': 'skyhook_on_off'} if semi_active else {'law': 'passive',
+                                                         'c': model.sus_c.tolist()}
+    controller = cl.Controller(model, law, 'estimate', t, u, ud, sc.control_every,
+                               sc.internal_dt, scenario=sc, seed=sc.seed)
+    controller.law = RandomOnOff(model, seed)
+    nis = []
+
+    def control(time_s, x, state):
+        c = controller(time_s, x, state)
+        nis.append((time_s, controller.filter.last_nis))
+        return c
+
+    result = simulate(model, t, u, ud, controller=control, control_every=sc.control_every,
+                      output_every=10)
+    nis = np.array(nis)
+    figures = cl.figures(result, since, controller.estimates)
+    return (float(np.median(nis[nis[:, 0] >= since, 1])), controller.filter.dim_z,
+            figures.heave_rate_error)
+
+
+@pytest.mark.slow
+def test_the_imu_sample_at_a_damper_switch_is_read_with_the_damping_before_it():
+    # The plant's reading at a stamp is the left limit (SensorEmulator, the vessel_plant
+    # node): the damping of the period that ends there. The filters advanced their IMUs'
+    # anti-alias states by that sample computed with the damping of the period that starts
+    # there, which a switch of a skid's damper from 1 to 20 kN s/m turns into a 20 m/s^2
+    # false step. Random switching, sealab 5 kn (UKF, unscented): median NIS 9-13 per second
+    # before, 4-5 now; with the contact transform it diverged within 7 s of skyhook on-off.
+    nis, dim_z, rate_error = under_random_switching('sealab_cruise', 8.0, wind_speed_kn=5.0)
+    print(f'\nsealab UKF, random on-off damping: median NIS {nis:.2f} of {dim_z}, heave-rate '
+          f'error {rate_error * 1e3:.1f} mm/s')
+    assert nis < dim_z
+    assert rate_error < 0.01
+
+
+def test_the_linear_filter_takes_the_imu_filters_as_states_under_a_semi_active_law():
+    # Its default moment expansion of the IMUs' anti-alias filters takes the acceleration as
+    # smooth, which a switching damper steps: the rescue catamaran's NIS went to the hundreds.
+    # Under a semi-active law the closed loop (and the state_estimator node, semi_active)
+    # takes them as states (make_state_filter(semi_active=True)).
+    nis, dim_z, rate_error = under_random_switching('default', 6.0)
+    expansion, _, expansion_error = under_random_switching('default', 6.0, semi_active=False)
+    print(f'\nrescue, random on-off damping: median NIS {nis:.2f} of {dim_z} (moment '
+          f'expansion {expansion:.1f}), heave-rate error {rate_error * 1e3:.1f} mm/s '
+          f'({expansion_error * 1e3:.1f})')
+    assert nis < dim_z
+    assert expansion > 3 * dim_z
+    assert rate_error < expansion_error

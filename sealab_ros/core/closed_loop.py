@@ -9,8 +9,9 @@ damper's bandwidth: the vessel file's ``damper_bandwidth_hz``, as the plant node
 turns the command into the coefficient the plant gets over the next period
 (``simulate(..., controller=...)`` holds it over the block). The filter is the one the
 state_estimator node runs for the scenario (``estimator_settings``: by default ``auto``, the
-UKF for a craft that jumps, told of the start-up ramp) and is told the applied coefficients
-(they change its process model). No rclpy here.
+UKF for a craft that jumps, told of the start-up ramp; under a law other than passive the
+linear filter with the IMUs' anti-alias filters as states, ``make_state_filter(semi_active=)``)
+and is told the applied coefficients (they change its process model). No rclpy here.
 
 Signals a law may read, per suspension (small angles, REP 103):
 
@@ -131,7 +132,8 @@ class Controller:
             self.filter, self.filter_kind, _ = state_ukf.make_state_filter(
                 model, self.period, design_u, design_ud, internal_dt, kind=filter_kind,
                 sea_ramp_time=scenario.ramp_time if scenario is not None else 0.0,
-                mounts=mounts, imu=preset, stroke_noise_std=noise, **(filter_args or {}))
+                semi_active=law_spec.get('law') != 'passive', mounts=mounts, imu=preset,
+                stroke_noise_std=noise, **(filter_args or {}))
             self._sea_rate_states = getattr(self.filter, 'slice_ud', None)
             self._refuse_unestimated_signals(law_spec)
             self.sensors = sf.SensorEmulator(

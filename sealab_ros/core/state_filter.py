@@ -101,6 +101,7 @@ gain: exactly the update without it) and the step is a prediction for that part;
 covariance then grows as the process noise says. No rclpy here.
 """
 import collections
+import contextlib
 import dataclasses
 import math
 import typing
@@ -994,6 +995,7 @@ class StateFilter:
         self.kf = kf
         self.t = None
         self.steps = 0
+        self._sample_damping = None
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
         self._clipped_until = np.full(len(self.full_scale), -math.inf)
@@ -1020,6 +1022,30 @@ class StateFilter:
                              f'{self.model.suspension_names}')
         self.damping = np.clip(c, self.model.sus_c_min, self.model.sus_c_max)
         self.model_damping = self.on_damping_grid(self.damping)
+
+    def _sampled(self):
+        """Remember the damping the last step ran at: the IMUs took the sample at that step's
+        stamp under it (the plant's reading at a stamp is the left limit, SensorEmulator and
+        the vessel_plant node alike)."""
+        self._sample_damping = (self.damping.copy(), self.model_damping.copy())
+
+    @contextlib.contextmanager
+    def at_sample_damping(self):
+        """The damping under which the IMU sample at the step's start was taken, in force for
+        the anti-alias states' advance by that sample. A semi-active damper switches at the
+        stamp: read with the new coefficient, each switch of a skid's damper from 1 to 20 kN s/m
+        put a false 20 m/s^2 step into the skid's accelerometer model, and the sealab UKF with
+        the contact transform diverged in 7 s of skyhook on-off."""
+        before = getattr(self, '_sample_damping', None)
+        if before is None:
+            yield
+            return
+        now = (self.damping, self.model_damping)
+        self.damping, self.model_damping = before
+        try:
+            yield
+        finally:
+            self.damping, self.model_damping = now
 
     def measurement_vector(self, imu=None, strokes=None, t=None):
         """(z, used) from IMU readings {mount: (f (3,), w (3,)) or None} and strokes (n_s,).
@@ -1082,7 +1108,8 @@ class StateFilter:
             # The damping in force is in F, Q and H (see the module docstring: not an input).
             F, Q, _ = self.transition(dt)
             if self.antialias_states:
-                F, shift = self._antialias_transition(F, dt)
+                with self.at_sample_damping():
+                    F, shift = self._antialias_transition(F, dt)
             self.kf.predict(F=F, Q=Q)
             if self.antialias_states:
                 self.kf.x[self.slice_aa, 0] += shift
@@ -1106,6 +1133,7 @@ class StateFilter:
         self.last_used = used
         self.t = t
         self.steps += 1
+        self._sampled()
         return self.x
 
     def _censored_update(self, row, bound, sign, h, r):

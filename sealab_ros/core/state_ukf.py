@@ -426,9 +426,13 @@ class UnscentedStateFilter(sf.StateFilter):
         h = dt / periods
         steps = max(1, int(math.ceil(h / MAX_SUBSTEP - 1e-9)))
         Phi, G0, G1 = self._substep_matrices(h / steps)
-        for _ in range(periods):
+        for period in range(periods):
             if self.antialias_states:
-                v = self.element_output(X)
+                if period == 0:
+                    with self.at_sample_damping():
+                        v = self.element_output(X)
+                else:
+                    v = self.element_output(X)
                 S = X[:, self.slice_aa].reshape(len(X), self.n_imu_rows, self.aa_order)
                 S_next = S @ self.aa_A.T + v[:, :, None] * self.aa_B
             for _ in range(steps):
@@ -549,6 +553,7 @@ class UnscentedStateFilter(sf.StateFilter):
         self.kf = ukf
         self.t = None
         self.steps = 0
+        self._sample_damping = None
         self.last_nis = None
         self.last_used = np.zeros(self.dim_z, bool)
 
@@ -619,6 +624,7 @@ class UnscentedStateFilter(sf.StateFilter):
         self.last_used = used
         self.t = t
         self.steps += 1
+        self._sampled()
         return self.x
 
     def _update(self, z, X, sigmas_h, R):
@@ -658,10 +664,20 @@ def choose_filter(model, u, ud, internal_dt):
     return ('ukf' if fraction > LIFT_OFF_FRACTION else 'kf'), fraction
 
 
-def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', sea_ramp_time=0.0, **kwargs):
+def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', sea_ramp_time=0.0,
+                      semi_active=False, **kwargs):
     """The vessel's state filter for a design sea record: 'kf' (StateFilter), 'ukf'
     (UnscentedStateFilter) or 'auto' (the UKF where the linear response of the design sea has
     a lift-off contact dry or pulling for more than LIFT_OFF_FRACTION of the time).
+
+    ``semi_active``: a semi-active law commands the dampers. The linear filter then takes the
+    IMUs' anti-alias filters as states (``antialias_states``, each sample's noise a state:
+    ``antialias_noise='state'``), as the UKF always does: its default moment expansion of
+    them assumes a smooth acceleration, and a damper that switches at a stamp steps it
+    (rescue_catamaran, dampers switched at random between 40 and 600 N s/m each 5 ms: median
+    NIS 81-385 of 7 from 3 s on and a heave-rate error to 95 mm/s; as states 4.6-5.6 and
+    4-20 mm/s). Under constant damping the expansion stays: it is the more consistent there
+    (docs/estimator.md, the coloured sensor noise).
 
     The linear filter's sea model is fitted to the sea force, or, where any contact lifts
     off, to the linear model's residual along the core's nonlinear response
@@ -681,6 +697,9 @@ def make_state_filter(model, dt, u, ud, internal_dt, kind='auto', sea_ramp_time=
                                    accel_noise_std=sf.accel_noise_std(kwargs.get('imu'), dt),
                                    nonlinear=kind == 'kf' and fraction > 0.0)
     if kind == 'kf':
+        if semi_active:
+            kwargs.setdefault('antialias_states', True)
+            kwargs.setdefault('antialias_noise', 'state')
         kwargs.setdefault('wave_damping_ratio', sea.damping_ratio)
         kwargs.setdefault('colour_ratio', sea.colour_ratio)
         return sf.StateFilter(model, dt, sea.force_std, sea.frequency, **kwargs), kind, fraction

@@ -17,7 +17,10 @@ runs):
   NaN is that stroke missing, a reading outside the potentiometer range is not fused) and
   ``damper/command`` (the newest command through the dampers' lag, as the plant applies it,
   is the damping of the filter's process and measurement model from the next step on, in
-  ``F``, ``Q`` and ``H``, on the filter's damping grid). The sea model is fitted to the
+  ``F``, ``Q`` and ``H``, on the filter's damping grid; ``semi_active``, default on when the
+  scenario's law is not passive, takes the IMUs' anti-alias filters as states, since a
+  switching damper steps the acceleration that their default moment expansion takes as
+  smooth: ``state_ukf.make_state_filter``). The sea model is fitted to the
   scenario's design sea: its spectrum, drawn from an independent seed
   (``scenario.design_sea_record``, ``sea_model_from_record``).
 * ``ukf``: :class:`sealab_ros.core.state_ukf.UnscentedStateFilter`
@@ -130,6 +133,10 @@ def parameter_specs(scenario, model):
         ParamSpec('filter', settings['filter'], 'string',
                   'which Kalman filter runs (auto: ukf for a craft that jumps, else state)',
                   choices=FILTERS),
+        ParamSpec('semi_active', scenario.control.get('law', 'passive') != 'passive', 'bool',
+                  'state filter: a semi-active law commands the dampers, so the IMUs\' '
+                  'anti-alias filters are taken as states (default: the scenario\'s law is '
+                  'not passive; set it when the controller runs another law)'),
         ParamSpec('accel_model_std', state_filter.DEFAULT_ACCEL_MODEL_STD, 'double',
                   'state filter: unmodelled accelerometer error (added to R)', low=0.0,
                   high=10.0, unit='m/s^2'),
@@ -196,7 +203,7 @@ class StateEstimator(SealabNode):
             self.filter, chosen, lift_off = state_ukf.make_state_filter(
                 model, self.period, u, ud, scenario.internal_dt,
                 kind=state_filter_kind(self.kind), mounts=mounts,
-                sea_ramp_time=scenario.ramp_time,
+                sea_ramp_time=scenario.ramp_time, semi_active=p['semi_active'],
                 imu=scenario.imu_preset, stroke_noise_std=p['stroke_noise_std'],
                 accel_model_std=p['accel_model_std'], gyro_model_std=p['gyro_model_std'])
             self.kind = 'ukf' if chosen == 'ukf' else 'state'     # what 'auto' chose
