@@ -225,8 +225,9 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     """The jumping three-wing craft's loop over DDS: three IMUs, the UKF (filter:=auto), the
     sea-hook controller and the plant's lift-off contacts, against the same law closed loop in
     the core, on the same first 10 s of sealab_sea_hook's sea (`--duration` cuts it in both).
-    Measured: graph 0.5646 g, core 0.5491 g (2.8 %; the UKF in the graph starts on the
-    first stamp the plant publishes, the core's on t = 0)."""
+    Measured: graph 0.5360 g, core 0.5214 g (2.8 %; the UKF in the graph starts on the
+    first stamp the plant publishes, the core's on t = 0). Before the filters read the IMU
+    sample at a damper switch with the damping before it: 0.5646 and 0.5491 g."""
     import json
     from sealab_ros.cli import main
     code, output = sealab_run('sealab_sea_hook', os.path.join(tmp_path, 'graph'), env,
@@ -247,7 +248,8 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     graph = float(np.sqrt(np.mean((a[keep] - a[keep].mean()) ** 2))) / 9.80665
     print(f'\nsea-hook on the UKF, 10 s: RMS hull vertical acceleration graph {graph:.4f} g, '
           f'core {core:.4f} g')
-    # The graph's 10 s RMS is not repeatable to 10 %: with the same core figure (0.5491 g) CI
+    # The graph's 10 s RMS was not repeatable to 10 %: with the same core figure (0.5491 g) CI
     # read 0.5646 g and, once (CI of d6834ce), 0.6407 g; a window with slams in it moves by
-    # tenths of a g with the estimate (docs/estimator.md item 12). Still far from passive (1.098).
+    # tenths of a g with the estimate (docs/estimator.md item 12). Since the damper-switch fix
+    # three runs read 0.5360 g. Still far from passive (1.098).
     assert graph == pytest.approx(core, rel=0.20)

@@ -114,8 +114,8 @@ def test_simulate_duration_runs_the_first_seconds_of_the_scenarios_own_sea(tmp_p
 def test_simulate_runs_the_sea_hook_from_the_ukf_on_the_jumping_craft(tmp_path, capsys):
     """sealab_sea_hook offline as the graph runs it: the sea-hook (40 kN s/m, the hull hooked
     to mean sea level) on the UKF's estimate, against sealab_cruise's passive 5 kN s/m on the
-    same 10 s of sea (measured: 1.097 -> 0.549 g, end-stop hits 2 and 2; the graph's bags
-    of the same runs read 1.098 -> 0.565 g)."""
+    same 10 s of sea (measured: 1.097 -> 0.521 g, end-stop hits 2 and 2; the graph's
+    reports of the same runs read 1.098 -> 0.555 g)."""
     figures = {}
     for name in ('sealab_cruise', 'sealab_sea_hook'):
         out = os.path.join(tmp_path, name)

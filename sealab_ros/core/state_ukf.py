@@ -107,11 +107,9 @@ ANTIALIAS_NOISE = True
 #: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 3.1-3.5 mm against 4.0-5.0,
 #: the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626 (unscented 0.80 /
 #: 0.68); docs/estimator.md item 12.
-#: Not the default: in the closed loop with a switching damper it diverges where the unscented
-#: transform holds (sealab 5 kn, skyhook on-off from the estimate, 20 s: heave-rate error 10.3
-#: m/s against 10.4 mm/s; its median NIS climbs 5 -> 26 in 6 s, the unscented one's 5 -> 14).
-#: At a constant 20 kN s/m it holds; not the explicit damping force's stiffness (1 ms sub-steps
-#: diverge as well) nor the subspace's conditioning (docs/estimator.md item 12).
+#: Not the default: in the closed loop (which it holds since the IMU sample at a damper switch
+#: is read with the damping before it, docs/estimator.md item 13) it gains nothing for 1.75 x
+#: the cost (bench_control, 10 kn skyhook on-off from the estimate: 41.3 % against 43.8 %).
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'unscented'
 #: Quadrature points of the 'contact' transform, and whether the set turns by a random
