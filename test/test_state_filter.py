@@ -1045,6 +1045,33 @@ def to_time(stamp_ns):
     return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
 
 
+@pytest.mark.parametrize('scenario, semi_active, model', [
+    ('fridsma_regular_head', False, 'moment expansion'),   # passive
+    ('fridsma_skyhook', True, 'states'),                  # a semi-active law
+])
+def test_state_estimator_node_models_the_imu_filters_as_states_under_a_semi_active_law(
+        tmp_path, monkeypatch, scenario, semi_active, model):
+    import rclpy
+    from ros_test_utils import next_domain_id, ros_env
+    from sealab_ros.nodes import state_estimator as node_module
+
+    for key, value in ros_env(next_domain_id(), log_dir=tmp_path).items():
+        if key.startswith(('ROS_', 'FASTDDS_')):
+            monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '-p', f'scenario:={scenario}'])
+    node = None
+    try:
+        node = _make_node(node_module, context)
+        assert node.params['semi_active'] is semi_active
+        assert node.filter.antialias_states is semi_active
+        assert node.diagnostics._values['imu_filter_model'] == model
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 def _make_node(node_module, context):
     """A StateEstimator on ``context`` (rclpy's Node takes the context as a keyword)."""
     import rclpy.node

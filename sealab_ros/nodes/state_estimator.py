@@ -20,7 +20,8 @@ runs):
   ``F``, ``Q`` and ``H``, on the filter's damping grid; ``semi_active``, default on when the
   scenario's law is not passive, takes the IMUs' anti-alias filters as states, since a
   switching damper steps the acceleration that their default moment expansion takes as
-  smooth: ``state_ukf.make_state_filter``). The sea model is fitted to the
+  smooth: ``state_ukf.make_state_filter``; the diagnostics value ``imu_filter_model`` says
+  which). The sea model is fitted to the
   scenario's design sea: its spectrum, drawn from an independent seed
   (``scenario.design_sea_record``, ``sea_model_from_record``).
 * ``ukf``: :class:`sealab_ros.core.state_ukf.UnscentedStateFilter`
@@ -215,6 +216,9 @@ class StateEstimator(SealabNode):
                 self.diagnostics.set_value(key, p[key])
             self.diagnostics.set_value('mounts', ', '.join(mounts))
             self.diagnostics.set_value('wave_frequency', round(w0, 4))
+            # How the IMUs' anti-alias filters are modelled (semi_active: as states).
+            self.diagnostics.set_value('imu_filter_model', 'states' if getattr(
+                self.filter, 'antialias_states', False) else 'moment expansion')
             # The dampers' lag, as the plant applies it: the filter's model gets the
             # coefficient in force, not the command.
             self.damper = DamperActuator(bandwidth_hz=model.sus_bandwidth_hz,
