@@ -331,11 +331,13 @@ class Launcher:
         for child in self._children:
             if child.returncode is None and _has_exited(child.process.pid):
                 # Read its CPU time while it is a zombie: poll() reaps it and /proc forgets.
+                # poll() only after that: a child that ended between the check and a poll()
+                # was reaped unread (once in CI: the listener missing from the CPU line).
                 child.cpu_seconds = cpu_seconds(child.process.pid)
-            if child.returncode is None and child.process.poll() is not None:
-                child.returncode = child.process.returncode
-                self.exit_codes[child.spec.name] = child.returncode
-                self._on_exit(child)
+                if child.process.poll() is not None:
+                    child.returncode = child.process.returncode
+                    self.exit_codes[child.spec.name] = child.returncode
+                    self._on_exit(child)
 
     def _on_exit(self, child):
         spec, code = child.spec, child.returncode
