@@ -10,6 +10,8 @@ is asserted only when a probe thread saw this machine wake sleeping threads on t
 (see WakeProbe); on a VM whose vCPUs stall for tens of ms it warns instead and checks the
 player's own publish schedule at the median.
 """
+import os
+import re
 import signal
 import threading
 import time
@@ -39,6 +41,7 @@ PUBLISH_LAG = (0.001, 0.003)  # s; publish time = log time minus a random lag (o
 T_START = 1_700_000_000 * 10**9   # ns: bag time of the first message
 TIMING_TOLERANCE = 0.005    # s; a message's timing error (offset about the median, or latency)
 QUIET_MACHINE = 0.001       # s; p99 wake-up lateness of a sleeping thread on a quiet machine
+QUIET_STEAL = 0.02          # s of steal time a CPU of a quiet machine may lose during a play
 BUSY_TOLERANCE = 0.002      # s; median publish error around its median, on a busy machine
 SPAN_TOLERANCE = 0.02       # s on the whole span of a run
 START_TIMEOUT = 20.0        # s for a player to start, match and play
@@ -167,8 +170,12 @@ class WakeProbe:
     """Measures how late this machine wakes a sleeping thread while a test plays a bag.
 
     The player's timing cannot be better than the scheduler lets it be: with other test runs
-    on the same two cores a thread can wait tens of ms for a CPU (seen here: p99 10-20 ms, and
-    once a lag of 0.3 s that the receiving side then kept). If this probe saw the machine quiet
+    on the same two cores a thread can wait tens of ms for a CPU (seen here: p99 10-20 ms).
+    A thread of this process cannot see the other CPU taken away by the hypervisor (steal
+    time), which holds up only whatever runs there: in the CI of 85dd295 the player was held
+    0.3 s after its first message's source timestamp and sent the next 30 in a burst while this
+    probe woke on time. So the steal time of each CPU (``/proc/stat``) is read too, and the
+    machine is quiet only if no CPU lost more than QUIET_STEAL. If this probe saw it quiet
     (p99 lateness <= QUIET_MACHINE), the receive times are held to TIMING_TOLERANCE at p99;
     otherwise only the median of the player's own publish times (DDS source timestamps) is, and
     a warning says so.
@@ -178,6 +185,7 @@ class WakeProbe:
 
     def __init__(self):
         self.lateness = []
+        self.steal = 0.0   # s, the most steal time a CPU had during the probe
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -188,25 +196,43 @@ class WakeProbe:
             due = max(due + self.PERIOD, time.monotonic())
 
     def __enter__(self):
+        self._steal_before = steal_per_cpu()
         self._thread.start()
         return self
 
     def __exit__(self, *exc):
         self._stop.set()
         self._thread.join(timeout=2.0)
+        after = steal_per_cpu()
+        self.steal = max((after[cpu] - self._steal_before.get(cpu, after[cpu])
+                          for cpu in after), default=0.0)
         return False
 
     @property
     def quiet(self):
-        return bool(self.lateness) and np.percentile(self.lateness, 99) <= QUIET_MACHINE
+        return (bool(self.lateness) and np.percentile(self.lateness, 99) <= QUIET_MACHINE
+                and self.steal <= QUIET_STEAL)
 
     def __str__(self):
         late = np.asarray(self.lateness or [0.0]) * 1e3
         return (f'a sleeping thread woke late by p50 {np.percentile(late, 50):.3f} ms, '
-                f'p99 {np.percentile(late, 99):.3f} ms, max {late.max():.3f} ms meanwhile')
+                f'p99 {np.percentile(late, 99):.3f} ms, max {late.max():.3f} ms meanwhile; '
+                f'steal time up to {self.steal * 1e3:.0f} ms on a CPU')
 
 
-def check_timing(listener, topics, expected, probe, what, rate=1.0, time_index=1):
+def steal_per_cpu():
+    """{cpu: s of steal time so far} from /proc/stat (empty where there is none)."""
+    ticks = os.sysconf('SC_CLK_TCK')
+    try:
+        with open('/proc/stat') as stat:
+            lines = [line.split() for line in stat if re.match(r'cpu\d+ ', line)]
+    except OSError:
+        return {}
+    # Fields after the name: user nice system idle iowait irq softirq steal ...
+    return {fields[0]: int(fields[8]) / ticks for fields in lines if len(fields) > 8}
+
+
+def check_timing(listener, topics, expected, probe, what, player, rate=1.0, time_index=1):
     """Assert each message's receive offset matches its bag offset / rate, about the median.
 
     Receive times are time.monotonic() in the listener's callback. The errors are taken about
@@ -225,8 +251,10 @@ def check_timing(listener, topics, expected, probe, what, rate=1.0, time_index=1
                             time_index)
     arrived, _ = timing_errors([(rcv, data) for data, _, rcv in stamps], expected, rate,
                                time_index)
+    own_account = [line.strip() for line in player.text().splitlines() if ': sent ' in line]
     report = (f'{what}: receive offset errors {describe(errors)} (at publish: '
-              f'{describe(sent)}; at DDS reception: {describe(arrived)}); {probe}')
+              f'{describe(sent)}; at DDS reception: {describe(arrived)}); {probe}; the player: '
+              f'{" ".join(own_account) or "no report"}')
     print('\n' + report)
     if probe.quiet:
         assert np.percentile(np.abs(errors), 99) <= TIMING_TOLERANCE, report
@@ -291,7 +319,7 @@ def test_replays_every_message_identical_with_its_timing_and_a_clock(
             assert got == expected, (topic, len(got), len(expected), player.text())
         else:
             assert_best_effort_replay(got, expected, topic)
-    check_timing(listener, (IMU, COMMAND), written, probe, 'rate 1, log time')
+    check_timing(listener, (IMU, COMMAND), written, probe, 'rate 1, log time', player)
     text = player.text('err')
     assert f'finished: sent {len(written)} of {len(written)} messages' in text, text
     assert f'{IMU}: {int(IMU_HZ * DURATION)} of {int(IMU_HZ * DURATION)} messages' in text
@@ -324,8 +352,8 @@ def test_rate_two_halves_the_span_of_publish_times_and_plays_only_chosen_topic(
                               [e[3] for e in expected], IMU, player.text())
     time.sleep(QUIET)
     assert listener.count(COMMAND) == 0
-    wall = check_timing(listener, (IMU,), expected, probe, 'rate 2, publish time', rate=2.0,
-                        time_index=2)
+    wall = check_timing(listener, (IMU,), expected, probe, 'rate 2, publish time', player,
+                        rate=2.0, time_index=2)
     arrived = {bytes(d) for _, d in listener.messages(IMU)}
     bag_times = np.array([e[2] for e in expected if e[3] in arrived], dtype=np.int64)
     # Wall s per bag s: the median slope between messages half the bag apart (robust to a few

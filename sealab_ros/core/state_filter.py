@@ -1036,7 +1036,7 @@ class StateFilter:
         stamp: read with the new coefficient, each switch of a skid's damper from 1 to 20 kN s/m
         put a false 20 m/s^2 step into the skid's accelerometer model, and the sealab UKF with
         the contact transform diverged in 7 s of skyhook on-off."""
-        before = getattr(self, '_sample_damping', None)
+        before = self._sample_damping
         if before is None:
             yield
             return

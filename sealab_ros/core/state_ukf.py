@@ -55,6 +55,7 @@ is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: abou
 without the roughness, whose wet share takes one more contact evaluation) on a 2-core
 machine, 5.3 times the linear filter's 0.35 ms (44 states; ``bench/bench_state_filters.py``).
 """
+import contextlib
 import math
 
 import numpy as np
@@ -426,10 +427,7 @@ class UnscentedStateFilter(sf.StateFilter):
         Phi, G0, G1 = self._substep_matrices(h / steps)
         for period in range(periods):
             if self.antialias_states:
-                if period == 0:
-                    with self.at_sample_damping():
-                        v = self.element_output(X)
-                else:
+                with self.at_sample_damping() if period == 0 else contextlib.nullcontext():
                     v = self.element_output(X)
                 S = X[:, self.slice_aa].reshape(len(X), self.n_imu_rows, self.aa_order)
                 S_next = S @ self.aa_A.T + v[:, :, None] * self.aa_B

@@ -274,6 +274,8 @@ class BagPlayer(SealabNode):
         self.sent = 0
         self.late = 0
         self.max_late = 0.0
+        self.longest_publish = 0.0      # s: the longest publish call, and which message it was
+        self.longest_publish_index = None
         self.clock_count = 0
         self._t_started = None
         self._t_ended = None
@@ -464,7 +466,11 @@ class BagPlayer(SealabNode):
                 self.late += 1
             if late > self.max_late:
                 self.max_late = late
+        started = monotonic()
         played.publisher.publish(data if type(data) is bytes else bytes(data))
+        took = monotonic() - started
+        if took > self.longest_publish:
+            self.longest_publish, self.longest_publish_index = took, self.sent
         played.count += 1
         self.sent += 1
         return True
@@ -495,6 +501,9 @@ class BagPlayer(SealabNode):
         timing = '' if self.fast or not self.sent else \
             (f'; {self.late} sent more than {LATE_THRESHOLD * 1e3:g} ms late, latest '
              f'{self.max_late * 1e3:.2f} ms')
+        if self.sent:  # tells a send held up inside DDS from a late wake-up
+            timing += (f'; longest publish call {self.longest_publish * 1e3:.2f} ms '
+                       f'(message {self.longest_publish_index})')
         logger = self.get_logger()
         logger.info(f'{how}: sent {self.sent} of {total} messages in {elapsed:.2f} s, '
                     f'{self.clock_count} clock messages{timing}')
