@@ -245,3 +245,22 @@ class InProcessNode:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self.thread.join(timeout=5.0)
+
+
+def steal_per_cpu():
+    """{cpu: s of steal time so far} from /proc/stat (empty where there is none): the time the
+    hypervisor took a vCPU away, which holds up whatever ran there and nothing else."""
+    ticks = os.sysconf('SC_CLK_TCK')
+    try:
+        with open('/proc/stat') as stat:
+            lines = [line.split() for line in stat if re.match(r'cpu\d+ ', line)]
+    except OSError:
+        return {}
+    # Fields after the name: user nice system idle iowait irq softirq steal ...
+    return {fields[0]: int(fields[8]) / ticks for fields in lines if len(fields) > 8}
+
+
+def most_steal_since(before):
+    """The most steal time (s) any CPU had since ``before`` (a steal_per_cpu() reading)."""
+    after = steal_per_cpu()
+    return max((after[cpu] - before.get(cpu, after[cpu]) for cpu in after), default=0.0)

@@ -10,8 +10,6 @@ is asserted only when a probe thread saw this machine wake sleeping threads on t
 (see WakeProbe); on a VM whose vCPUs stall for tens of ms it warns instead and checks the
 player's own publish schedule at the median.
 """
-import os
-import re
 import signal
 import threading
 import time
@@ -21,8 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_test_utils import (InProcessNode, next_domain_id, PYTHON, ros_env, RunningProcess,
-                            wait_for)
+from ros_test_utils import (InProcessNode, most_steal_since, next_domain_id, PYTHON, ros_env,
+                            RunningProcess, steal_per_cpu, wait_for)
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.bag.writer import BagWriter, dump_qos
 from sealab_ros.core.errors import InputError
@@ -203,9 +201,7 @@ class WakeProbe:
     def __exit__(self, *exc):
         self._stop.set()
         self._thread.join(timeout=2.0)
-        after = steal_per_cpu()
-        self.steal = max((after[cpu] - self._steal_before.get(cpu, after[cpu])
-                          for cpu in after), default=0.0)
+        self.steal = most_steal_since(self._steal_before)
         return False
 
     @property
@@ -218,18 +214,6 @@ class WakeProbe:
         return (f'a sleeping thread woke late by p50 {np.percentile(late, 50):.3f} ms, '
                 f'p99 {np.percentile(late, 99):.3f} ms, max {late.max():.3f} ms meanwhile; '
                 f'steal time up to {self.steal * 1e3:.0f} ms on a CPU')
-
-
-def steal_per_cpu():
-    """{cpu: s of steal time so far} from /proc/stat (empty where there is none)."""
-    ticks = os.sysconf('SC_CLK_TCK')
-    try:
-        with open('/proc/stat') as stat:
-            lines = [line.split() for line in stat if re.match(r'cpu\d+ ', line)]
-    except OSError:
-        return {}
-    # Fields after the name: user nice system idle iowait irq softirq steal ...
-    return {fields[0]: int(fields[8]) / ticks for fields in lines if len(fields) > 8}
 
 
 def check_timing(listener, topics, expected, probe, what, player, rate=1.0, time_index=1):

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_test_utils import (init_isolated_context, next_domain_id, REPO_ROOT, ros_env,
-                            start_launcher, wait_for)
+from ros_test_utils import (init_isolated_context, most_steal_since, next_domain_id, REPO_ROOT,
+                            ros_env, start_launcher, steal_per_cpu, wait_for)
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.core.scenario import scenario_path
 from sealab_ros.graph import graph_nodes
@@ -198,12 +198,14 @@ def current_pid(run, name, not_pid=None, timeout=REJOIN_TIMEOUT):
 
 def kill_and_time_report(peer, pid, node, predicate):
     """SIGKILL ``pid``; return (kill time, seconds to the first matching status of ``node``)."""
+    steal_before = steal_per_cpu()
     killed_at = time.monotonic()
     os.kill(pid, signal.SIGKILL)
     status = peer.first_status(node, killed_at, predicate, timeout=5.0)
     assert status is not None, f'no /diagnostics report from {node} after the kill'
     print(f'{node} reported {status[3]!r} {status[4].get("commands", status[4].get("mode"))}'
-          f' {(status[0] - killed_at) * 1e3:.0f} ms after the kill')
+          f' {(status[0] - killed_at) * 1e3:.0f} ms after the kill (steal time up to '
+          f'{most_steal_since(steal_before) * 1e3:.0f} ms on a CPU meanwhile)')
     return killed_at, status[0] - killed_at
 
 
