@@ -248,8 +248,8 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     graph = float(np.sqrt(np.mean((a[keep] - a[keep].mean()) ** 2))) / 9.80665
     print(f'\nsea-hook on the UKF, 10 s: RMS hull vertical acceleration graph {graph:.4f} g, '
           f'core {core:.4f} g')
-    # The graph's 10 s RMS was not repeatable to 10 %: with the same core figure (0.5491 g) CI
-    # read 0.5646 g and, once (CI of d6834ce), 0.6407 g; a window with slams in it moves by
-    # tenths of a g with the estimate (docs/estimator.md item 12). Since the damper-switch fix
-    # three runs read 0.5360 g. Still far from passive (1.098).
-    assert graph == pytest.approx(core, rel=0.20)
+    # CI read 0.6407 g (d6834ce) and 0.6442 g (a66db67) where runs here read 0.5360 g: the
+    # estimator took the newest damper command on arrival, so a step used the command of the
+    # stamp before or not by scheduling (docs/estimator.md item 7). It now takes the damping
+    # the plant reports with each stroke reading, by stamp; the graph is deterministic.
+    assert graph == pytest.approx(core, rel=0.10)

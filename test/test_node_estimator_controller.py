@@ -588,6 +588,93 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
 
 
 @pytest.mark.ros
+def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
+        tmp_path, monkeypatch):
+    """The damping of each step comes with that stamp's stroke reading (the plant's effort:
+    the coefficient in force over the period ending there), by stamp: a command arriving at
+    any moment does not change the estimates. Before, the node took the newest command on
+    arrival, and graph runs from identical readings parted where the command of the stamp
+    before came in after the readings of the next (sealab_sea_hook: 0.536 and 0.644 g)."""
+    import dataclasses
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu, JointState
+    from sealab_ros.core import state_filter as sf
+    from sealab_ros.core import state_ukf
+    from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
+    from sealab_ros.core.simulate import simulate
+    from sealab_ros.nodes.common import RELIABLE_QOS
+    from sealab_ros.nodes.topics import joint_state
+
+    stamps = 120
+    scenario = load_scenario('default')
+    model = scenario.model()
+    _, u_full, ud_full, _ = design_sea_record(scenario, model)
+    short = dataclasses.replace(scenario, duration=stamps * T)
+    t, u, ud, _ = sea_record(short, model)
+    result = simulate(model, t, u, ud, output_every=short.control_every)
+    mounts = list(scenario.imus)
+    readings, strokes = sf.SensorEmulator(model, 1 / T, mounts, 'mems_16g',
+                                          seed=3).read_record(result)
+    # A damping that switches every 7 stamps, as the plant reports it per stamp.
+    levels = np.array([[600.0, 40.0], [150.0, 500.0]])
+    in_force = {p * PERIOD_NS: levels[(p // 7) % 2] for p in range(stamps)}
+    f, _, _ = state_ukf.make_state_filter(model, T, u_full, ud_full, scenario.internal_dt,
+                                          kind='kf', mounts=mounts, imu=scenario.imu_preset,
+                                          stroke_noise_std=scenario.stroke_noise_std)
+    offline = HeaveEstimator(f, PERIOD_NS, 2,
+                             before_step=lambda stamp: f.set_damping(in_force[stamp]))
+    expected = []
+    for p in range(stamps):
+        for mount in mounts:
+            expected += offline.add(p * PERIOD_NS, mount,
+                                    (readings[mount][0][p], readings[mount][1][p])) or []
+        expected += offline.add(p * PERIOD_NS, 'stroke', strokes[p]) or []
+    assert len(expected) == stamps
+
+    domain = next_domain_id()
+    proc = start_node('state_estimator', {'scenario': 'default'}, tmp_path, domain)
+    peer = None
+    try:
+        peer = Peer(domain, monkeypatch)
+        peer.watch_diagnostics()
+        imu_pub = {m: peer.node.create_publisher(Imu, f'imu/{m}', RELIABLE_QOS) for m in mounts}
+        stroke_pub = peer.node.create_publisher(JointState, 'sensors/stroke', RELIABLE_QOS)
+        command_pub = peer.node.create_publisher(JointState, 'damper/command', RELIABLE_QOS)
+        odoms = peer.collect(Odometry, 'estimate/odom', RELIABLE_QOS)
+        wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub], ['estimate/odom'],
+                     proc)
+        for p in range(stamps):
+            stamp = to_time(p * PERIOD_NS)
+            if p % 5 == 2:  # commands that disagree with the damping in force, at odd times
+                command_pub.publish(joint_state(stamp, SUSPENSIONS, effort=[2000.0, 2000.0]))
+            for mount in mounts:
+                msg = Imu()
+                msg.header.stamp = stamp
+                msg.header.frame_id = mount
+                (msg.linear_acceleration.x, msg.linear_acceleration.y,
+                 msg.linear_acceleration.z) = (float(v) for v in readings[mount][0][p])
+                (msg.angular_velocity.x, msg.angular_velocity.y,
+                 msg.angular_velocity.z) = (float(v) for v in readings[mount][1][p])
+                imu_pub[mount].publish(msg)
+            stroke_pub.publish(joint_state(stamp, SUSPENSIONS, position=strokes[p],
+                                           effort=in_force[p * PERIOD_NS]))
+            if not wait_for(lambda: len(odoms) >= p + 1, STEP_WAIT, interval=0.0005):
+                raise AssertionError(f'stamp {p}: {len(odoms)} estimates;\n{proc.text()}')
+        kin = model.point_kinematics('platform', model.spec.body('platform').cg)
+        x = np.array([e.x for e in expected])
+        z = np.array([m.pose.pose.position.z for _, m in odoms])
+        np.testing.assert_allclose(z, x[:, :model.n] @ kin.vertical_q, rtol=0, atol=1e-12)
+        status = peer.wait_status('state_estimator', 0.0,
+                                  lambda s: s[2]['published'] == str(stamps))
+        assert status is not None, f'no final diagnostics; {peer.statuses}'
+        assert status[3]['damping_from'] == 'sensors/stroke effort'
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.cleanup()
+
+
+@pytest.mark.ros
 def test_state_estimator_node_runs_the_unscented_filter_for_a_craft_that_jumps(
         tmp_path, monkeypatch):
     """filter:=auto (the default) on sealab_cruise, whose skids are dry most of the time in

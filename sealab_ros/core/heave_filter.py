@@ -360,10 +360,13 @@ class HeaveEstimator:
     Refusals are the caller's to count as 'rejected' too: ``add`` returns None for a refused
     input (and [] for an accepted one that completes nothing). ``counts`` holds the counters
     of COUNTERS; ``on_count(name, n)``, if given, is called on every change.
+    ``before_step(stamp_ns)``, if given, is called just before each step of the filter to
+    that stamp: what the step's model needs of that stamp besides its inputs (the state
+    filter's damping in force) is set there, by stamp, not when a message happens to arrive.
     """
 
     def __init__(self, heave_filter, period_ns, max_wait_periods=2, on_count=None,
-                 on_fault=None):
+                 on_fault=None, before_step=None):
         if not all(hasattr(heave_filter, a) for a in ('input_names', 'stamp_step', 'estimate',
                                                       'reset')):
             raise InputError('HeaveEstimator', 'heave_filter', type(heave_filter).__name__,
@@ -383,6 +386,7 @@ class HeaveEstimator:
         self.counts = dict.fromkeys(COUNTERS, 0)
         self._on_count = on_count
         self._on_fault = on_fault
+        self._before_step = before_step
         self.pending = {}
         self._missing = {}  # processed stamp -> inputs it lacked (recent ones, over restarts)
         self.reset(count=False)
@@ -481,17 +485,22 @@ class HeaveEstimator:
                 self._count('restarts')
             elif 2 * step > 3 * self.period_ns:
                 self._count('gaps')
-        self.filter.stamp_step(stamp_ns * 1e-9, values)
+        self._step(stamp_ns, values)
         self.last_ns = stamp_ns
         self._missing[stamp_ns] = missing
         if len(self._missing) > MISSING_HISTORY:
             del self._missing[next(iter(self._missing))]
         if self._sane(stamp_ns):
             return self.filter.estimate(stamp_ns, missing)
-        self.filter.stamp_step(stamp_ns * 1e-9, values)   # the fresh filter: fuse only
+        self._step(stamp_ns, values)   # the fresh filter: fuse only
         if self._sane(stamp_ns):
             return self.filter.estimate(stamp_ns, missing)
         return None   # this stamp's own readings corrupt a fresh filter: no estimate
+
+    def _step(self, stamp_ns, values):
+        if self._before_step is not None:
+            self._before_step(stamp_ns)
+        self.filter.stamp_step(stamp_ns * 1e-9, values)
 
     def _restart_filter(self):
         """Mid-run restart: the filter's own restart() where it has one (the state filter's

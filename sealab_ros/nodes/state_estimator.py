@@ -14,10 +14,16 @@ runs):
   in every stroke row (model, equations and sources in that module's docstring). Inputs: every
   scenario IMU ``imu/<mount>`` (sensor_msgs/Imu: ``linear_acceleration`` and
   ``angular_velocity``), ``sensors/stroke`` (every suspension's ``position``; a name missing or
-  NaN is that stroke missing, a reading outside the potentiometer range is not fused) and
-  ``damper/command`` (the newest command through the dampers' lag, as the plant applies it,
-  is the damping of the filter's process and measurement model from the next step on, in
-  ``F``, ``Q`` and ``H``, on the filter's damping grid; ``semi_active``, default on when the
+  NaN is that stroke missing, a reading outside the potentiometer range is not fused; its
+  ``effort``, where the plant gives it, is each damper's coefficient in force over the period
+  ending at the stamp) and ``damper/command``. The damping of the filter's process and
+  measurement model for the step to a stamp (in ``F``, ``Q`` and ``H``, on the filter's damping
+  grid) is that stamp's ``effort``, by stamp; without it (a bag or a craft without damper
+  feedback) the newest command through the dampers' lag, as the plant applies it, which
+  depends on arrival: graph runs of sealab_sea_hook read 0.536 and 0.644 g (CI of a66db67)
+  from identical readings, the estimates parting at the first step that had the command of
+  the stamp before it in one run and not in the other (diagnostics ``damping_from`` says
+  which is used). ``semi_active``, default on when the
   scenario's law is not passive, takes the IMUs' anti-alias filters as states, since a
   switching damper steps the acceleration that their default moment expansion takes as
   smooth: ``state_ukf.make_state_filter``; the diagnostics value ``imu_filter_model`` says
@@ -225,6 +231,9 @@ class StateEstimator(SealabNode):
                                          c_min=model.sus_c_min, c_max=model.sus_c_max,
                                          c0=model.sus_c.copy())
             self.commanded = model.sus_c.copy()
+            self.command_damping = model.sus_c.copy()  # the commands through the lag
+            self._damping_feedback = {}  # stamp_ns -> the plant's damping in force up to it
+            self._damping_from = None
             self.create_subscription(JointState, topics.DAMPER_COMMAND, self.on_command,
                                      RELIABLE_QOS)
             summary = (f'{"unscented " if self.kind == "ukf" else ""}state filter '
@@ -232,8 +241,10 @@ class StateEstimator(SealabNode):
                        f'strokes of {", ".join(model.suspension_names)}, sea force std '
                        f'{np.round(sigma, 1).tolist()}, wave frequency {w0:.3g} rad/s')
         self.diagnostics.set_value('filter', self.kind)
-        self.estimator = HeaveEstimator(self.filter, period_ns, p['max_wait_periods'],
-                                        on_count=self._on_count, on_fault=self._on_fault)
+        self.estimator = HeaveEstimator(
+            self.filter, period_ns, p['max_wait_periods'], on_count=self._on_count,
+            on_fault=self._on_fault,
+            before_step=None if self.kind == 'heave' else self._damping_for_step)
         self.odom_pub = self.create_publisher(Odometry, topics.ESTIMATE_ODOM, RELIABLE_QOS)
         self.suspension_pub = self.create_publisher(
             JointState, topics.ESTIMATE_SUSPENSION, RELIABLE_QOS)
@@ -307,6 +318,7 @@ class StateEstimator(SealabNode):
                     strokes[i] = positions[names.index(suspension)]
             if np.any(np.isfinite(strokes)):
                 value = strokes
+            self._keep_damping_feedback(msg)
         if value is INVALID:
             self.diagnostics.increment('rejected')
         self._add(msg.header.stamp, 'stroke', value)
@@ -326,7 +338,34 @@ class StateEstimator(SealabNode):
                 if math.isfinite(value):
                     c[i] = value
         self.commanded = c
-        self.filter.set_damping(self.damper.update(c, self.period))
+        self.command_damping = self.damper.update(c, self.period)
+
+    def _keep_damping_feedback(self, msg):
+        """The stroke message's effort, where the plant gives it: every damper's coefficient in
+        force over the period ending at its stamp (N s/m, finite, > 0)."""
+        names, effort = list(msg.name), list(msg.effort)
+        if len(effort) != len(names):
+            return
+        c = np.full(self.model.n_suspensions, np.nan)
+        for i, suspension in enumerate(self.model.suspension_names):
+            if suspension in names:
+                c[i] = effort[names.index(suspension)]
+        if np.all(np.isfinite(c)) and np.all(c > 0.0):
+            self._damping_feedback[topics.stamp_ns(msg.header.stamp)] = c
+
+    def _damping_for_step(self, stamp_ns):
+        """Before the step to ``stamp_ns``: the damping over the period ending there, from the
+        plant's feedback of that stamp where it came; else the newest command through the
+        dampers' lag (by arrival: whether the command of the stamp before is in when this
+        stamp's readings complete is a race, see the module docstring)."""
+        for old in [k for k in self._damping_feedback if k < stamp_ns]:
+            del self._damping_feedback[old]
+        c = self._damping_feedback.pop(stamp_ns, None)
+        source = 'damper/command' if c is None else 'sensors/stroke effort'
+        self.filter.set_damping(self.command_damping if c is None else c)
+        if source != self._damping_from:
+            self._damping_from = source
+            self.diagnostics.set_value('damping_from', source)
         self.diagnostics.set_value('matrix_builds', self.filter.matrix_builds)
 
     def _add(self, stamp, which, value):

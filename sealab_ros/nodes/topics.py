@@ -11,7 +11,7 @@ QoS, and the conversions between messages and arrays that every node shares.
 | ``plant/suspension`` | sensor_msgs/JointState | reliable | vessel_plant | name = suspension, position = dynamic stroke (m, + extends), velocity = stroke rate, effort = total force on the upper end (N) |
 | ``plant/contacts`` | sensor_msgs/JointState | reliable | vessel_plant | name = water contact, position = 1 wet / 0 dry, effort = water force (N) |
 | ``plant/imu_truth/<mount>`` | sensor_msgs/Imu | reliable | vessel_plant | specific force and angular rate at a sensor mount, no errors |
-| ``sensors/stroke`` | sensor_msgs/JointState | reliable | vessel_plant | stroke potentiometers: position = measured stroke (m, with noise) |
+| ``sensors/stroke`` | sensor_msgs/JointState | reliable | vessel_plant | stroke potentiometers: position = measured stroke (m, with noise); effort = damper coefficient in force over the period ending at the stamp (N s/m, the damper driver's feedback) |
 | ``imu/<mount>`` | sensor_msgs/Imu | reliable | imu_sensor | through the IMU error model, covariances filled |
 | ``estimate/odom`` | nav_msgs/Odometry | reliable | state_estimator | cabin heave and heave rate with covariance |
 | ``estimate/suspension`` | sensor_msgs/JointState | reliable | state_estimator | estimated stroke (position) and stroke rate (velocity) |

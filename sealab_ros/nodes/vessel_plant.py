@@ -526,8 +526,10 @@ class VesselPlant(SealabNode):
         noise = self.scenario.stroke_noise_std
         measured = snap.stroke + (self.rng.normal(0.0, noise, snap.stroke.shape)
                                   if noise > 0 else 0.0)
+        # effort: the damper coefficient in force over the period ending at this stamp (the
+        # damper driver's feedback), so the estimator steps with it by stamp, not by arrival.
         self.pub_stroke.publish(topics.joint_state(stamp, self.model.suspension_names,
-                                                   position=measured))
+                                                   position=measured, effort=self.damping))
 
     def _publish_truth(self, stamp, snap, u0):
         m = self.model
