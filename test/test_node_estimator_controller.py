@@ -226,6 +226,20 @@ def test_estimator_stamp_rules():
     assert est.filter.steps == 1 and _stamp(est, 1) == [1]
 
 
+def test_estimator_calls_before_step_with_each_stamp_just_before_its_step():
+    """before_step(stamp) runs once per step, in stamp order, before the filter steps there
+    (also for a stamp processed with what it has after the wait), never on arrival."""
+    calls = []
+    est = HeaveEstimator(HeaveFilter(T, ACCEL_NOISE, STROKE_NOISE, 0.5), PERIOD_NS, 2,
+                         before_step=lambda stamp: calls.append((stamp // PERIOD_NS,
+                                                                 est.filter.steps)))
+    assert _stamp(est, 0) == [0] and calls == [(0, 0)]
+    assert _stamp(est, 1, ('cabin', 'unsprung')) == [] and calls == [(0, 0)]
+    assert _stamp(est, 2) == [] and _stamp(est, 3) == []
+    assert _stamp(est, 4, ('cabin',)) == [1, 2, 3]
+    assert calls == [(0, 0), (1, 1), (2, 2), (3, 3)]   # each before its own step
+
+
 def test_estimator_straggler_for_stamp_zero_is_not_a_restart():
     est = _estimator(max_wait=0)
     assert _stamp(est, 0, ('cabin', 'stroke')) == []
