@@ -95,6 +95,41 @@ def figures(vessel):
                 rate_err=rate_err, rate_rms=rate_rms)
 
 
+def test_block_van_loan_is_van_loan_on_the_whole():
+    """F and Q by blocks of coupled states equal filterpy's van Loan on the whole: for the
+    state filter of each linear vessel (constant and semi-active, at several dampings) and a
+    synthetic case with lone decaying, lone random-walk and noise-coupled states."""
+    from filterpy.common import van_loan_discretization
+    from sealab_ros.core import state_ukf
+    rng = np.random.default_rng(5)
+    A = np.zeros((6, 6))
+    A[:2, :2] = [[0.0, 1.0], [-40.0, -0.6]]
+    A[2, 2] = -3.0                          # alone, decaying
+    A[4, 4] = -0.5                          # coupled to 5 through the noise only
+    G = np.zeros((6, 3))
+    G[1, 0], G[2, 1], G[3, 2] = 2.0, 0.7, 0.3   # 3: a random walk
+    G[4, 2] = G[5, 2] = 1.1
+    cases = [('synthetic', A, G)]
+    for scenario in ('default', 'fridsma_regular_head'):
+        sc = load_scenario(scenario)
+        model = sc.model()
+        _, u, ud, _ = design_sea_record(dataclasses.replace(sc, duration=20.0), model)
+        for semi_active in (False, True):
+            filt, _, _ = state_ukf.make_state_filter(
+                model, 0.005, u, ud, sc.internal_dt, kind='kf', imu=sc.imu_preset,
+                mounts=sc.imus or model.mount_names, semi_active=semi_active)
+            for c in (model.sus_c_min, model.sus_c, model.sus_c_max):
+                filt.set_damping(c * rng.uniform(0.9, 1.1, len(c)))
+                A_c, G_c, _, _ = filt.continuous_matrices()
+                cases.append((f'{scenario} semi_active={semi_active}', A_c, G_c))
+    for name, A, G in cases:
+        F0, Q0 = van_loan_discretization(A, G, 0.005)
+        F, Q, blocks = sf.block_van_loan(A, G, 0.005)
+        assert len(set(blocks)) > 1, name
+        np.testing.assert_allclose(F, F0, rtol=0, atol=1e-12 * np.abs(F0).max(), err_msg=name)
+        np.testing.assert_allclose(Q, Q0, rtol=0, atol=1e-12 * np.abs(Q0).max(), err_msg=name)
+
+
 def test_process_and_measurement_model_are_the_vessel_model():
     sc = load_scenario('default')
     model = sc.model()

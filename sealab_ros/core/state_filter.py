@@ -46,7 +46,9 @@ linear model leaves out (contacts lifting off, end stops, un-told damping change
 ``d``.
 
 Continuous ``x' = A x + G w`` is discretised exactly for the step ``T``: ``F = expm(A T)`` and
-``Q`` by van Loan's method (``filterpy.common.van_loan_discretization``).
+``Q`` by van Loan's method (``filterpy.common.van_loan_discretization``), on each block of states
+that ``A`` or the noise couple (:func:`block_van_loan`: the biases, sensor terms and anti-alias
+states are apart from the motion, and a build for a new damping costs a fifth).
 
 Measurements (small angles; each sensor mount's rows from ``VesselModel.mounts``, each
 stroke's from ``VesselModel.sus_G``: the roll and pitch lever arms are in them)::
@@ -771,13 +773,17 @@ class StateFilter:
         """
         def build():
             A, G, _, _ = self.continuous_matrices()
-            F, Q = van_loan_discretization(A, G, dt)
-            Bc = np.zeros((self.dim_x, self.n))
-            Bc[self.slice_v] = self.model.M_inv
-            aug = np.zeros((self.dim_x + self.n, self.dim_x + self.n))
-            aug[:self.dim_x, :self.dim_x] = A
-            aug[:self.dim_x, self.dim_x:] = Bc
-            B = scipy.linalg.expm(aug * dt)[:self.dim_x, self.dim_x:]
+            F, Q, blocks = block_van_loan(A, G, dt)
+            # B within the block of the rates: the force enters q' only, and the states of
+            # the other blocks do not see q'.
+            rows = np.flatnonzero(blocks == blocks[self.slice_v.start])
+            rates = np.searchsorted(rows, np.arange(self.dim_x)[self.slice_v])
+            k = len(rows)
+            aug = np.zeros((k + self.n, k + self.n))
+            aug[:k, :k] = A[np.ix_(rows, rows)]
+            aug[rates, k:] = self.model.M_inv
+            B = np.zeros((self.dim_x, self.n))
+            B[rows] = scipy.linalg.expm(aug * dt)[:k, k:]
             if self.antialias_states:
                 # s after the step's samples (its input rows are added per step: they hold
                 # the estimate's sensor-error terms, see _antialias_transition).
@@ -1408,6 +1414,48 @@ def linear_model_residual(model, u, ud, dt, window=RESIDUAL_WINDOW):
             return None
         residual = result.a @ model.M.T + result.v @ model.C.T + result.q @ model.K.T
     return residual if np.all(np.isfinite(residual)) else None
+
+
+_BLOCKS = collections.OrderedDict()   # coupling pattern -> its blocks (a filter has few)
+
+
+def _coupled_blocks(coupled):
+    """Connected components of a symmetric boolean coupling matrix (scipy's csgraph), kept
+    per pattern: the pattern is the same for every damping, and finding them costs more than
+    the smaller blocks save."""
+    key = (coupled.shape, np.packbits(coupled).tobytes())
+    blocks = _BLOCKS.get(key)
+    if blocks is None:
+        from scipy.sparse import csgraph, csr_matrix
+        _, blocks = csgraph.connected_components(csr_matrix(coupled), directed=False)
+        _BLOCKS[key] = blocks
+        if len(_BLOCKS) > MATRIX_CACHE_SIZE:
+            _BLOCKS.popitem(last=False)
+    return blocks
+
+
+def block_van_loan(A, G, dt):
+    """``(F, Q, blocks)`` of ``x' = A x + G w`` (unit white ``w``) over ``dt``: van Loan's
+    method (``filterpy.common.van_loan_discretization``) on each block of states that ``A``
+    or ``G G^T`` couple, ``blocks`` the block of each state. Exact like the whole, and far
+    cheaper where most states are apart (the IMU biases, sensor terms and anti-alias states
+    of the state filter: 69 states of which 32 coupled on the rescue catamaran), which
+    matters because the filter builds F and Q for every new damping."""
+    W = G @ G.T
+    blocks = _coupled_blocks((A != 0.0) | (A.T != 0.0) | (W != 0.0))
+    F = np.zeros_like(A, dtype=float)
+    Q = np.zeros_like(A, dtype=float)
+    sizes = np.bincount(blocks)
+    alone = np.flatnonzero(sizes[blocks] == 1)   # x' = a x + w: closed form
+    a, w = A[alone, alone], W[alone, alone]
+    F[alone, alone] = np.exp(a * dt)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        Q[alone, alone] = np.where(a == 0.0, w * dt, w * np.expm1(2.0 * a * dt) / (2.0 * a))
+    for block in np.flatnonzero(sizes > 1):
+        idx = np.flatnonzero(blocks == block)
+        cross = np.ix_(idx, idx)
+        F[cross], Q[cross] = van_loan_discretization(A[cross], G[idx], dt)
+    return F, Q, blocks
 
 
 def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, nonlinear=False):
