@@ -346,6 +346,27 @@ def wait_matched(peer, publishers, subscribed_topics, proc):
     time.sleep(MATCH_SETTLE)
 
 
+def state_estimator_inputs(peer, mounts):
+    """The peer's publishers of the state estimator's inputs: ({mount: imu}, stroke, command)."""
+    from sensor_msgs.msg import Imu, JointState
+    from sealab_ros.nodes.common import RELIABLE_QOS
+    imu = {m: peer.node.create_publisher(Imu, f'imu/{m}', RELIABLE_QOS) for m in mounts}
+    return (imu, peer.node.create_publisher(JointState, 'sensors/stroke', RELIABLE_QOS),
+            peer.node.create_publisher(JointState, 'damper/command', RELIABLE_QOS))
+
+
+def imu_message(stamp, mount, accel, gyro):
+    from sensor_msgs.msg import Imu
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = mount
+    (msg.linear_acceleration.x, msg.linear_acceleration.y,
+     msg.linear_acceleration.z) = (float(v) for v in accel)
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (
+        float(v) for v in gyro)
+    return msg
+
+
 def stamp_of(msg):
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
@@ -466,7 +487,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     """The default filter over DDS: every IMU and stroke in, the offline answers out."""
     import dataclasses
     from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import Imu, JointState
+    from sensor_msgs.msg import JointState
     from sealab_ros.core import state_filter as sf
     from sealab_ros.core import state_ukf
     from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
@@ -528,9 +549,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     try:
         peer = Peer(domain, monkeypatch)
         peer.watch_diagnostics()
-        imu_pub = {m: peer.node.create_publisher(Imu, f'imu/{m}', RELIABLE_QOS) for m in mounts}
-        stroke_pub = peer.node.create_publisher(JointState, 'sensors/stroke', RELIABLE_QOS)
-        command_pub = peer.node.create_publisher(JointState, 'damper/command', RELIABLE_QOS)
+        imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
         odoms = peer.collect(Odometry, 'estimate/odom', RELIABLE_QOS)
         suspensions = peer.collect(JointState, 'estimate/suspension', RELIABLE_QOS)
         wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub],
@@ -545,15 +564,7 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
                                       position=[0.0] if value is None else value)
                     stroke_pub.publish(msg)
                     continue
-                msg = Imu()
-                msg.header.stamp = to_time(stamp)
-                msg.header.frame_id = name
-                a, w = value
-                (msg.linear_acceleration.x, msg.linear_acceleration.y,
-                 msg.linear_acceleration.z) = (float(v) for v in a)
-                (msg.angular_velocity.x, msg.angular_velocity.y,
-                 msg.angular_velocity.z) = (float(v) for v in w)
-                imu_pub[name].publish(msg)
+                imu_pub[name].publish(imu_message(to_time(stamp), name, *value))
             if not wait_for(lambda: len(odoms) >= answered and len(suspensions) >= answered,
                             STEP_WAIT, interval=0.0005):
                 raise AssertionError(f'stamp {stamp}: {len(odoms)} estimates, expected '
@@ -611,7 +622,6 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
     before came in after the readings of the next (sealab_sea_hook: 0.536 and 0.644 g)."""
     import dataclasses
     from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import Imu, JointState
     from sealab_ros.core import state_filter as sf
     from sealab_ros.core import state_ukf
     from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
@@ -651,9 +661,7 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
     try:
         peer = Peer(domain, monkeypatch)
         peer.watch_diagnostics()
-        imu_pub = {m: peer.node.create_publisher(Imu, f'imu/{m}', RELIABLE_QOS) for m in mounts}
-        stroke_pub = peer.node.create_publisher(JointState, 'sensors/stroke', RELIABLE_QOS)
-        command_pub = peer.node.create_publisher(JointState, 'damper/command', RELIABLE_QOS)
+        imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
         odoms = peer.collect(Odometry, 'estimate/odom', RELIABLE_QOS)
         wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub], ['estimate/odom'],
                      proc)
@@ -662,14 +670,8 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
             if p % 5 == 2:  # commands that disagree with the damping in force, at odd times
                 command_pub.publish(joint_state(stamp, SUSPENSIONS, effort=[2000.0, 2000.0]))
             for mount in mounts:
-                msg = Imu()
-                msg.header.stamp = stamp
-                msg.header.frame_id = mount
-                (msg.linear_acceleration.x, msg.linear_acceleration.y,
-                 msg.linear_acceleration.z) = (float(v) for v in readings[mount][0][p])
-                (msg.angular_velocity.x, msg.angular_velocity.y,
-                 msg.angular_velocity.z) = (float(v) for v in readings[mount][1][p])
-                imu_pub[mount].publish(msg)
+                imu_pub[mount].publish(imu_message(stamp, mount, readings[mount][0][p],
+                                                   readings[mount][1][p]))
             stroke_pub.publish(joint_state(stamp, SUSPENSIONS, position=strokes[p],
                                            effort=in_force[p * PERIOD_NS]))
             if not wait_for(lambda: len(odoms) >= p + 1, STEP_WAIT, interval=0.0005):
