@@ -11,6 +11,7 @@ Defined behaviour for a NaN input: the message is rejected ('rejected'), but it 
 arrived for its stamp, so that stamp is answered at once, predict-only for the missing part
 ('predict_only'); a message that never comes is 'dropped' once the stamp is given up.
 """
+import contextlib
 import itertools
 import math
 import threading
@@ -346,6 +347,31 @@ def wait_matched(peer, publishers, subscribed_topics, proc):
     time.sleep(MATCH_SETTLE)
 
 
+@contextlib.contextmanager
+def state_estimator_with_peer(tmp_path, monkeypatch, mounts, outputs=('estimate/odom',)):
+    """The state estimator of scenario default as a subprocess, and the test's peer matched to
+    it, watching diagnostics: yields (proc, peer, imu publishers, stroke, command, {output:
+    collected}); the peer is closed and the process stopped on the way out."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from sealab_ros.nodes.common import RELIABLE_QOS
+    domain = next_domain_id()
+    proc = start_node('state_estimator', {'scenario': 'default'}, tmp_path, domain)
+    peer = None
+    try:
+        peer = Peer(domain, monkeypatch)
+        peer.watch_diagnostics()
+        imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
+        types = {'estimate/odom': Odometry, 'estimate/suspension': JointState}
+        collected = {topic: peer.collect(types[topic], topic, RELIABLE_QOS) for topic in outputs}
+        wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub], list(outputs), proc)
+        yield proc, peer, imu_pub, stroke_pub, command_pub, collected
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.cleanup()
+
+
 def state_estimator_inputs(peer, mounts):
     """The peer's publishers of the state estimator's inputs: ({mount: imu}, stroke, command)."""
     from sensor_msgs.msg import Imu, JointState
@@ -486,13 +512,10 @@ STATE_NAN_AT, STATE_BAD_STROKE_AT, STATE_LOST_AT = 100, 150, 200
 def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
     """The default filter over DDS: every IMU and stroke in, the offline answers out."""
     import dataclasses
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import JointState
     from sealab_ros.core import state_filter as sf
     from sealab_ros.core import state_ukf
     from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
     from sealab_ros.core.simulate import simulate
-    from sealab_ros.nodes.common import RELIABLE_QOS
     from sealab_ros.nodes.topics import joint_state
 
     scenario = load_scenario('default')
@@ -543,17 +566,10 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
             expected += offline.add(stamp, name, value) or []
         answered_after.append(len(expected))
 
-    domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'default'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
-        peer.watch_diagnostics()
-        imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
-        odoms = peer.collect(Odometry, 'estimate/odom', RELIABLE_QOS)
-        suspensions = peer.collect(JointState, 'estimate/suspension', RELIABLE_QOS)
-        wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub],
-                     ['estimate/odom', 'estimate/suspension'], proc)
+    with state_estimator_with_peer(tmp_path, monkeypatch, mounts,
+                                   ('estimate/odom', 'estimate/suspension')) as (
+            proc, peer, imu_pub, stroke_pub, command_pub, collected):
+        odoms, suspensions = collected['estimate/odom'], collected['estimate/suspension']
         command_pub.publish(joint_state(to_time(0), SUSPENSIONS, effort=command))
         time.sleep(0.5)  # the command is in force before the first stamp
         for (stamp, group), answered in zip(groups, answered_after):
@@ -606,10 +622,6 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
         assert int(values['dropped']) == 1           # the lost platform IMU message
         assert values['saturated_readings'] == values['imu_out_of_range'] == '0'
         assert proc.process.poll() is None
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 @pytest.mark.ros
@@ -621,12 +633,10 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
     arrival, and graph runs from identical readings parted where the command of the stamp
     before came in after the readings of the next (sealab_sea_hook: 0.536 and 0.644 g)."""
     import dataclasses
-    from nav_msgs.msg import Odometry
     from sealab_ros.core import state_filter as sf
     from sealab_ros.core import state_ukf
     from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
     from sealab_ros.core.simulate import simulate
-    from sealab_ros.nodes.common import RELIABLE_QOS
     from sealab_ros.nodes.topics import joint_state
 
     stamps = 120
@@ -655,16 +665,9 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
         expected += offline.add(p * PERIOD_NS, 'stroke', strokes[p]) or []
     assert len(expected) == stamps
 
-    domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'default'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
-        peer.watch_diagnostics()
-        imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
-        odoms = peer.collect(Odometry, 'estimate/odom', RELIABLE_QOS)
-        wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub], ['estimate/odom'],
-                     proc)
+    with state_estimator_with_peer(tmp_path, monkeypatch, mounts) as (
+            proc, peer, imu_pub, stroke_pub, command_pub, collected):
+        odoms = collected['estimate/odom']
         for p in range(stamps):
             stamp = to_time(p * PERIOD_NS)
             if p % 5 == 2:  # commands that disagree with the damping in force, at odd times
@@ -684,10 +687,6 @@ def test_state_estimator_node_steps_with_the_damping_the_stroke_message_carries(
                                   lambda s: s[2]['published'] == str(stamps))
         assert status is not None, f'no final diagnostics; {peer.statuses}'
         assert status[3]['damping_from'] == 'sensors/stroke effort'
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 @pytest.mark.ros

@@ -777,7 +777,7 @@ class StateFilter:
             # B within the block of the rates: the force enters q' only, and the states of
             # the other blocks do not see q'.
             rows = np.flatnonzero(blocks == blocks[self.slice_v.start])
-            rates = np.searchsorted(rows, np.arange(self.dim_x)[self.slice_v])
+            rates = np.searchsorted(rows, np.arange(self.slice_v.start, self.slice_v.stop))
             k = len(rows)
             aug = np.zeros((k + self.n, k + self.n))
             aug[:k, :k] = A[np.ix_(rows, rows)]

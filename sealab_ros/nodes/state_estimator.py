@@ -311,11 +311,7 @@ class StateEstimator(SealabNode):
             if math.isfinite(stroke):
                 value = stroke
         else:
-            # Per suspension: its reading, or NaN (that stroke missing) when absent.
-            strokes = np.full(self.model.n_suspensions, np.nan)
-            for i, suspension in enumerate(self.model.suspension_names):
-                if suspension in names and names.index(suspension) < len(positions):
-                    strokes[i] = positions[names.index(suspension)]
+            strokes = self._per_suspension(names, positions)  # NaN: that stroke missing
             if np.any(np.isfinite(strokes)):
                 value = strokes
             self._keep_damping_feedback(msg)
@@ -325,20 +321,24 @@ class StateEstimator(SealabNode):
 
     def on_command(self, msg):
         """A damper command answers a period: the coefficient the plant applies over it is the
-        dampers' lag after one period under it (``DamperActuator``), in the state filter's
-        model from its next step on. A lagged value is new every period; the filter takes it
-        on its damping grid (``StateFilter.on_damping_grid``), whose matrices it caches: exact
-        per value, F and Q (van Loan) were rebuilt every period, which starved the real-time
-        graph (the estimator's reports 1 s late after a kill)."""
-        names = list(msg.name)
-        c = self.commanded.copy()
+        dampers' lag after one period under it (``DamperActuator``), the filter's damping for
+        a step whose stamp brought no feedback (``_damping_for_step``). A lagged value is new
+        every period; the filter takes it on its damping grid (``StateFilter.
+        on_damping_grid``), whose matrices it caches: exact per value, F and Q (van Loan) were
+        rebuilt every period, which starved the real-time graph (the estimator's reports 1 s
+        late after a kill)."""
+        c = self._per_suspension(list(msg.name), list(msg.effort))
+        self.commanded = np.where(np.isfinite(c), c, self.commanded)
+        self.command_damping = self.damper.update(self.commanded, self.period)
+
+    def _per_suspension(self, names, values):
+        """(n_suspensions,) the value of each of the vessel's suspensions in a JointState's
+        ``names`` and one of its arrays, NaN where it has none."""
+        out = np.full(self.model.n_suspensions, np.nan)
         for i, suspension in enumerate(self.model.suspension_names):
-            if suspension in names and names.index(suspension) < len(msg.effort):
-                value = float(msg.effort[names.index(suspension)])
-                if math.isfinite(value):
-                    c[i] = value
-        self.commanded = c
-        self.command_damping = self.damper.update(c, self.period)
+            if suspension in names and names.index(suspension) < len(values):
+                out[i] = values[names.index(suspension)]
+        return out
 
     def _keep_damping_feedback(self, msg):
         """The stroke message's effort, where the plant gives it: every damper's coefficient in
@@ -346,10 +346,7 @@ class StateEstimator(SealabNode):
         names, effort = list(msg.name), list(msg.effort)
         if len(effort) != len(names):
             return
-        c = np.full(self.model.n_suspensions, np.nan)
-        for i, suspension in enumerate(self.model.suspension_names):
-            if suspension in names:
-                c[i] = effort[names.index(suspension)]
+        c = self._per_suspension(names, effort)
         if np.all(np.isfinite(c)) and np.all(c > 0.0):
             self._damping_feedback[topics.stamp_ns(msg.header.stamp)] = c
 
