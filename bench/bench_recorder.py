@@ -8,7 +8,8 @@ For each rate a fresh recorder (a subprocess, default parameters) records one to
 for ``--seconds``. Each message carries its publisher index (stamp.sec) and sequence number
 (stamp.nanosec), so the bag shows exactly which messages were lost. Printed per rate: what the
 publishers achieved, what was recorded (count, lost, msg/s and MB/s of message bytes over the
-recorded span) and the file size. DDS runs on its own domain, localhost only, over UDPv4.
+recorded span) and the file size. DDS runs on its own domain, localhost only, over UDPv4 on
+127.0.0.1 (sealab_ros.graph.localhost_only_env).
 """
 import argparse
 import json
@@ -28,9 +29,9 @@ EXIT_TIMEOUT = 30.0
 
 
 def _env(domain):
-    env = dict(os.environ)
-    env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4', 'PYTHONUNBUFFERED': '1',
+    from sealab_ros.graph import localhost_only_env
+    env = localhost_only_env(os.environ)   # UDP on 127.0.0.1, no shared memory
+    env.update({'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1',
                 'PYTHONPATH': os.pathsep.join(filter(None, [str(ROOT),
                                                             env.get('PYTHONPATH')]))})
     return env

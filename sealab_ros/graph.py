@@ -201,11 +201,48 @@ def _measured_in_truth(scenario, model, path, ns, mode, duration, recording):
     return out
 
 
+#: Fast DDS profile of localhost_only_env: UDP on 127.0.0.1, no shared memory.
+LOCALHOST_UDP_PROFILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data',
+                                     'fastdds_localhost_udp.xml')
+
+
 def graph_env(base=None):
     """Environment for the children: UDP transport by default (shared memory can discover
-    peers and carry no data in containers), the caller's choices kept."""
+    peers and carry no data in containers), the caller's choices kept. A caller that asks for
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (and names no static peers) gets it through
+    :func:`localhost_only_env`, the same isolation without shared memory."""
     env = dict(os.environ if base is None else base)
-    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    if (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
+            and not env.get('ROS_STATIC_PEERS')
+            and not env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
+        env = localhost_only_env(env)
+    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):   # a profile names its own transports
+        env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+def localhost_only_env(base=None):
+    """``base`` (default os.environ) with DDS discovery and data on this machine only: UDP on
+    127.0.0.1 through LOCALHOST_UDP_PROFILE, under the SUBNET range, with which rmw_fastrtps
+    leaves a profile's transports and locators alone.
+
+    Why not ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: with it, Jazzy's rmw_fastrtps always
+    adds Fast DDS's shared-memory transport (FASTDDS_BUILTIN_TRANSPORTS and a profile's
+    transports are then not used: each node had a shared-memory port and its threads). A
+    shared-memory port whose reader was SIGKILLed can hold up the writers still sending to it:
+    Fast DDS checks such a port's health for up to 1 s (healthy_check_timeout_ms) when it opens
+    or regenerates it, in the writer's own thread under a synchronous publish. The plant was seen
+    blocked over 1 s in a publish to the reader just killed (test_faults; not reproduced at
+    will), and every such kill leaves its segments in /dev/shm. Over UDP a dead reader costs a
+    writer a datagram nobody reads. Nodes with this profile and nodes on the LOCALHOST or SUBNET
+    range of the same domain find each other (checked both ways)."""
+    env = dict(os.environ if base is None else base)
+    for name in ('ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS', 'FASTDDS_BUILTIN_TRANSPORTS',
+                 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        env.pop(name, None)   # the first is deprecated; the others would fight the profile
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = LOCALHOST_UDP_PROFILE
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     return env

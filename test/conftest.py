@@ -7,6 +7,15 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
 
 import pytest  # noqa: E402  (after the BLAS settings, as numpy may come in with it)
 
+from sealab_ros.graph import localhost_only_env  # noqa: E402
+
+# Fast DDS reads its default profile once per process: any participant this process makes
+# (the tests' own nodes) is on loopback over UDP, as ros_env puts the child processes.
+_dds_env = localhost_only_env(os.environ)
+for _var in set(os.environ) - set(_dds_env):
+    del os.environ[_var]
+os.environ.update(_dds_env)
+
 
 @pytest.fixture
 def processes():

@@ -1,8 +1,9 @@
 """Helpers for tests that run real nodes in separate processes.
 
-Every test gets its own ROS_DOMAIN_ID, localhost-only discovery and UDP transport (shared
-memory can discover peers and then carry no data in a container); every wait is bounded and
-every process started here is in its own process group, so a finally can always end it.
+Every test gets its own ROS_DOMAIN_ID, localhost-only discovery and UDP transport on 127.0.0.1
+(sealab_ros.graph.localhost_only_env: no shared memory, which can discover peers and then
+carry no data in a container, and can hold up a writer whose reader was killed); every wait is
+bounded and every process started here is in its own process group, so a finally can always end it.
 """
 
 import os
@@ -15,6 +16,8 @@ import sys
 import threading
 import time
 
+from sealab_ros.graph import localhost_only_env
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
 PYTHON = sys.executable
@@ -25,6 +28,11 @@ STOP_TIMEOUT = 5.0  # s per escalation step when a test cleans up
 _LOW, _HIGH = (int(v) for v in os.environ.get('SEALAB_TEST_DOMAINS', '0-101').split('-'))
 _DOMAIN_IDS = random.Random(os.getpid()).sample(range(_LOW, _HIGH + 1), _HIGH + 1 - _LOW)
 _next_domain = [0]
+#: What decides where a node's DDS participant looks for peers and how it sends.
+DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                 'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
+                 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'RMW_IMPLEMENTATION', 'ROS_LOG_DIR')
 _STARTED_PID = re.compile(r'\[launcher\] started (\S+) \(pid (\d+)\)')
 
 
@@ -37,11 +45,10 @@ def next_domain_id():
 
 def ros_env(domain_id=None, *, log_dir=None, extra=None):
     """Return an environment for child nodes, isolated on its own domain and on loopback."""
-    env = dict(os.environ)
-    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy: warns in every node
+    # Loopback only, over UDP: not the LOCALHOST range, which brings in shared memory (see
+    # localhost_only_env: a SIGKILLed node's shared-memory port held up the plant in test_faults).
+    env = localhost_only_env(os.environ)
     env['ROS_DOMAIN_ID'] = str(next_domain_id() if domain_id is None else domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     env['PYTHONPATH'] = os.pathsep.join(
@@ -194,16 +201,24 @@ def start_launcher(nodes, env, **options):
     return RunningProcess([PYTHON, fixture('launch_driver.py'), config], env)
 
 
+def use_dds_env(monkeypatch, env):
+    """Give this process the DDS variables (DDS_ENV_NAMES) of ``env``, a ``ros_env``, through
+    ``monkeypatch`` (undone after the test): its own nodes then discover as the children do."""
+    for key in DDS_ENV_NAMES:
+        if key in env:
+            monkeypatch.setenv(key, env[key])
+        else:
+            monkeypatch.delenv(key, raising=False)
+
+
 def init_isolated_context(domain_id, monkeypatch, log_dir=None):
     """An initialised rclpy Context on ``domain_id`` that discovers as the test's child
-    processes do: the ROS_*/FASTDDS_* variables of ``ros_env`` are set through ``monkeypatch``
+    processes do: the DDS variables of ``ros_env`` (DDS_ENV_NAMES) are set through ``monkeypatch``
     first (undone after the test), and rclpy installs no signal handlers (Ctrl-C stays
     pytest's). The caller shuts it down (``rclpy.try_shutdown(context=...)``)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    for key, value in ros_env(domain_id, log_dir=log_dir).items():
-        if key.startswith(('ROS_', 'FASTDDS_')):
-            monkeypatch.setenv(key, value)
+    use_dds_env(monkeypatch, ros_env(domain_id, log_dir=log_dir))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -213,7 +228,7 @@ def init_isolated_context(domain_id, monkeypatch, log_dir=None):
 class InProcessNode:
     """The test's own rclpy node on ``domain_id``, in a context of its own, spun by a thread.
 
-    The ROS_*/FASTDDS_* variables of ``ros_env`` are set through ``monkeypatch`` first, so the
+    The DDS variables of ``ros_env`` (DDS_ENV_NAMES) are set through ``monkeypatch`` first, so the
     node discovers exactly like the child processes of the test. ``close()`` shuts it down.
     """
 

@@ -25,7 +25,8 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 import yaml
 
-from ros_test_utils import REPO_ROOT, RunningProcess, next_domain_id, ros_env, wait_for
+from ros_test_utils import (REPO_ROOT, RunningProcess, next_domain_id, ros_env, use_dds_env,
+                            wait_for)
 from sealab_ros.core import measured_in as mi
 from sealab_ros.core.displacement_stream import StampedDisplacement, StampedOutput
 from sealab_ros.core.scenario import load_scenario, scenario_path, sea_record
@@ -161,9 +162,7 @@ def test_estimator_feeds_the_driven_plant(tmp_path, monkeypatch):
     n = scenario.control_periods
     sequences = imu_sequences(n, period_ns)
     env = ros_env(next_domain_id())
-    for key in env:
-        if key.startswith(('ROS_', 'FASTDDS', 'RMW')):
-            monkeypatch.setenv(key, env[key])
+    use_dds_env(monkeypatch, env)
     rclpy.init()
     harness = Harness(scenario, model)
     executor = SingleThreadedExecutor()

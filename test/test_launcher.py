@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from ros_test_utils import fixture, process_gone, ros_env, start_launcher, wait_for
+from ros_test_utils import fixture, process_gone, ros_env, start_launcher, use_dds_env, wait_for
 
 RUN_TIMEOUT = 30.0  # s: the most any launcher run here may take
 READY_TIMEOUT = 15.0  # s: nodes up and the first message across (~1 s here)
@@ -265,9 +265,7 @@ def make_node(monkeypatch, tmp_path):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    for key, value in ros_env(log_dir=tmp_path).items():
-        if key.startswith(('ROS_', 'FASTDDS_')):
-            monkeypatch.setenv(key, value)
+    use_dds_env(monkeypatch, ros_env(log_dir=tmp_path))
     made = []
 
     def make(*ros_args, node_class=Node):

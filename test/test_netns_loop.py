@@ -17,8 +17,9 @@ Discovery across the namespaces, as measured here with Fast DDS (Jazzy wheels):
 - ``LOCALHOST`` on both sides with ``ROS_STATIC_PEERS`` = the other side's address works too
   (static peers are contacted whatever the range, as the Jazzy discovery table says for
   different hosts).
-- ``LOCALHOST`` without static peers (what ``ros_env`` sets for the other tests) carries
-  nothing across: the namespaces really are two hosts to DDS. ``OFF`` ignores static peers.
+- ``LOCALHOST`` without static peers (what the other tests used before ``ros_env`` took its
+  loopback profile) carries nothing across: the namespaces really are two hosts to DDS.
+  ``OFF`` ignores static peers.
 - With the veth down, the nodes inside A still find each other, but only after ~3 s (no
   multicast carrier: they meet at the next unicast announcement).
 - Matching across the veth is not always quick: a node started after its peer was heard
@@ -160,7 +161,10 @@ def netns():
 
 def child_env(tmp_path, domain_id, discovery):
     env = ros_env(domain_id, log_dir=tmp_path / 'ros_log')
-    env.pop('ROS_STATIC_PEERS', None)
+    # The discovery modes under test, not ros_env's loopback profile (it would keep each side
+    # on its own 127.0.0.1): UDP as the graph's default.
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     env.update(discovery)
     return env
 

@@ -19,7 +19,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
-from ros_test_utils import REPO_ROOT, RunningProcess, next_domain_id, ros_env, wait_for
+from ros_test_utils import (REPO_ROOT, RunningProcess, next_domain_id, ros_env, use_dds_env,
+                            wait_for)
 from sealab_ros.core.scenario import load_scenario, scenario_path, sea_record
 from sealab_ros.core.simulate import simulate
 from sealab_ros.nodes import topics
@@ -98,9 +99,7 @@ def test_plant_in_lockstep_equals_offline_core_run(tmp_path, monkeypatch):
     def schedule(period):   # soft and hard in turn, 10 periods each
         return np.where((period // 10) % 2 == 0, model.sus_c_min, model.sus_c_max)
     env = ros_env(next_domain_id())
-    for key in env:
-        if key.startswith(('ROS_', 'FASTDDS', 'RMW')):
-            monkeypatch.setenv(key, env[key])
+    use_dds_env(monkeypatch, env)
     rclpy.init()
     helper = SeaAndController(scenario, schedule)
     executor = SingleThreadedExecutor()

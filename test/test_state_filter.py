@@ -995,13 +995,11 @@ def test_state_estimator_node_resets_and_never_publishes_a_corrupted_estimate(
     import rclpy
     from sensor_msgs.msg import Imu
     from diagnostic_msgs.msg import DiagnosticStatus
-    from ros_test_utils import next_domain_id, ros_env
+    from ros_test_utils import next_domain_id, ros_env, use_dds_env
     from sealab_ros.nodes import state_estimator as node_module
     from sealab_ros.nodes.topics import joint_state
 
-    for key, value in ros_env(next_domain_id(), log_dir=tmp_path).items():
-        if key.startswith(('ROS_', 'FASTDDS_')):
-            monkeypatch.setenv(key, value)
+    use_dds_env(monkeypatch, ros_env(next_domain_id(), log_dir=tmp_path))
     sc = load_scenario('default')
     sc = dataclasses.replace(sc, duration=2.0)
     model = sc.model()
@@ -1087,12 +1085,10 @@ def to_time(stamp_ns):
 def test_state_estimator_node_models_the_imu_filters_as_states_under_a_semi_active_law(
         tmp_path, monkeypatch, scenario, semi_active, model):
     import rclpy
-    from ros_test_utils import next_domain_id, ros_env
+    from ros_test_utils import next_domain_id, ros_env, use_dds_env
     from sealab_ros.nodes import state_estimator as node_module
 
-    for key, value in ros_env(next_domain_id(), log_dir=tmp_path).items():
-        if key.startswith(('ROS_', 'FASTDDS_')):
-            monkeypatch.setenv(key, value)
+    use_dds_env(monkeypatch, ros_env(next_domain_id(), log_dir=tmp_path))
     context = rclpy.Context()
     rclpy.init(context=context, args=['--ros-args', '-p', f'scenario:={scenario}'])
     node = None

@@ -1,0 +1,135 @@
+"""Where the graph's DDS traffic goes: on the tests' set-up (ros_env) and on a LOCALHOST request
+(graph_env), UDP on 127.0.0.1 only, with no shared-memory transport (see
+sealab_ros.graph.localhost_only_env for why), and the nodes still talk."""
+import os
+import re
+import sys
+
+from ros_test_utils import InProcessNode, RunningProcess, fixture, ros_env, wait_for
+from sealab_ros.graph import LOCALHOST_UDP_PROFILE, graph_env, localhost_only_env
+
+LOOPBACK_HEX = '0100007F'  # 127.0.0.1 as /proc/net/udp writes it (little-endian)
+
+
+def udp_sockets(pid):
+    """[(address hex, port)] of the UDP sockets process ``pid`` holds, IPv4 and IPv6."""
+    inodes = set()
+    for fd in os.listdir(f'/proc/{pid}/fd'):
+        try:
+            found = re.fullmatch(r'socket:\[(\d+)\]', os.readlink(f'/proc/{pid}/fd/{fd}'))
+        except OSError:   # closed meanwhile
+            continue
+        if found:
+            inodes.add(found.group(1))
+    sockets = []
+    for table in ('/proc/net/udp', '/proc/net/udp6'):
+        with open(table) as rows:
+            next(rows)
+            for row in rows:
+                fields = row.split()
+                if fields[9] in inodes:
+                    address, port = fields[1].split(':')
+                    sockets.append((address, int(port, 16)))
+    return sockets
+
+
+def shared_memory_use(pid):
+    """Fast DDS shared-memory segments mapped and shared-memory threads running in ``pid``."""
+    with open(f'/proc/{pid}/maps') as maps:
+        segments = sorted({m for m in re.findall(r'/dev/shm/(fastrtps_\S+)', maps.read())})
+    threads = []
+    for task in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{task}/comm') as comm:
+                name = comm.read().strip()
+        except OSError:
+            continue
+        if name.startswith('dds.shm'):
+            threads.append(name)
+    return segments, threads
+
+
+def test_a_node_on_ros_env_talks_over_udp_on_loopback_without_shared_memory(
+        tmp_path, monkeypatch):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    env = ros_env(log_dir=tmp_path)
+    peer = InProcessNode(int(env['ROS_DOMAIN_ID']), monkeypatch, tmp_path, 'transport_peer')
+    talker = RunningProcess([sys.executable, fixture('talker.py'), '--ros-args',
+                             '-p', 'rate_hz:=100.0'], env)
+    try:
+        def keep(msg):
+            with peer.lock:
+                peer.received.setdefault('chatter', []).append(msg.data)
+        peer.node.create_subscription(
+            Float64, 'chatter', keep,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        assert wait_for(lambda: peer.count('chatter') >= 20, 30.0), talker.text()[-3000:]
+        sockets = udp_sockets(talker.pid)
+        segments, threads = shared_memory_use(talker.pid)
+    finally:
+        talker.cleanup()
+        peer.close()
+    assert sockets, 'the talker holds no UDP socket'
+    assert all(address == LOOPBACK_HEX for address, _ in sockets), sockets
+    assert segments == [] and threads == [], (segments, threads)
+
+
+def test_participants_past_the_default_initial_peer_range_find_each_other(tmp_path, monkeypatch):
+    """Loopback has no multicast: participants meet through announcements to the initial
+    peers' ports, participant ids 0..maxInitialPeersRange-1. Fast DDS's default range is 4; the
+    peer here is the seventh participant and hears talkers of ids 4 and 5 as well."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    env = ros_env(log_dir=tmp_path)
+    talkers = []
+    peer = None
+    try:
+        for index in range(6):
+            talkers.append(RunningProcess(
+                [sys.executable, fixture('talker.py'), '--ros-args', '-p', 'rate_hz:=20.0',
+                 '-r', f'chatter:=chatter_{index}'], env))
+        # All six have their participant (and its ports) before the peer takes the next id.
+        assert wait_for(lambda: all(len(udp_sockets(t.pid)) >= 3 for t in talkers), 30.0)
+        peer = InProcessNode(int(env['ROS_DOMAIN_ID']), monkeypatch, tmp_path, 'range_peer')
+        for index in range(6):
+            def keep(msg, topic=f'chatter_{index}'):
+                with peer.lock:
+                    peer.received.setdefault(topic, []).append(msg.data)
+            peer.node.create_subscription(
+                Float64, f'chatter_{index}', keep,
+                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        heard = wait_for(lambda: all(peer.count(f'chatter_{i}') > 0 for i in range(6)), 30.0)
+        counts = {i: peer.count(f'chatter_{i}') for i in range(6)}
+    finally:
+        for talker in talkers:
+            talker.cleanup()
+        if peer is not None:
+            peer.close()
+    assert heard, f'messages per talker: {counts}'
+
+
+def test_graph_env_gives_a_localhost_request_the_loopback_profile():
+    asked = graph_env({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '7'})
+    assert asked['FASTRTPS_DEFAULT_PROFILES_FILE'] == LOCALHOST_UDP_PROFILE
+    assert asked['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert asked['ROS_DOMAIN_ID'] == '7'
+    assert 'FASTDDS_BUILTIN_TRANSPORTS' not in asked   # the profile names the transport
+    assert os.path.isfile(LOCALHOST_UDP_PROFILE)
+    # Static peers need the LOCALHOST range itself; a caller's own profile is theirs.
+    peers = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': '10.0.0.2'}
+    assert graph_env(peers)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    own = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'FASTRTPS_DEFAULT_PROFILES_FILE': 'x.xml'}
+    assert graph_env(own)['FASTRTPS_DEFAULT_PROFILES_FILE'] == 'x.xml'
+    # The default range keeps UDP by the builtin-transports switch, on every interface.
+    default = graph_env({})
+    assert default['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in default
+
+
+def test_localhost_only_env_drops_what_would_fight_the_profile():
+    env = localhost_only_env({'ROS_LOCALHOST_ONLY': '1', 'ROS_STATIC_PEERS': 'a',
+                              'FASTDDS_BUILTIN_TRANSPORTS': 'SHM', 'PATH': '/bin'})
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'PATH': '/bin',
+                   'FASTRTPS_DEFAULT_PROFILES_FILE': LOCALHOST_UDP_PROFILE,
+                   'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
