@@ -37,6 +37,9 @@ FALLBACK_DAMPING = 294.0   # the vessel's nominal damping: the controller's and 
 #: in the 2 s after the kill, where runs alone read 500-511 ms and 1.74-1.99 s; CI of 55c0d8b
 #: read 1020 ms for the estimator's report of the killed IMU (simulated time 0.63 s in 2 s).
 #: The same stall after a peer's SIGKILL, seen only inside the whole suite: the bound for all.
+#: CI of f7b2efa caught it in the plant, blocked over 1 s in a publish to the killed reader; the
+#: nodes then had Fast DDS shared memory, which the tests' DDS set-up no longer gives them
+#: (sealab_ros.graph.localhost_only_env). Kept at 1.5 s until CI runs show the stall is gone.
 STALLED_LOSS_REPORT_BOUND = 1.5   # s, wall time from a kill to the /diagnostics report of the loss
 STARTUP_TIMEOUT = 60.0     # s for the graph (8 processes on 2 loaded cores) to be steady
 REJOIN_TIMEOUT = 30.0      # s for a respawned node to start and take part again
