@@ -190,13 +190,16 @@ NEES_STATUS = {
                          'contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 7.51 below [7.90, 8.10] (6251 independent): the hull z and cabin z '
-                     'innovations are below S (y^2/S 0.77 and 0.87; 0.75 and 0.88 with no '
-                     'scale-factor error at all, so the one-step prediction, not the IMU '
-                     'constants), the rest 0.91-1.08',
-    'rescue_catamaran': 'NIS 6.74 below [6.89, 7.11] (4312 independent): platform z reads '
-                        'y^2/S 0.75 (0.75 with no scale-factor error), the platform gyro 0.91, '
-                        'platform y 0.99 and the pontoons 1.00-1.05',
+    'fridsma_cabin': 'NIS 7.51 below [7.90, 8.10] (6251 independent): the IMU noise, '
+                     'coloured by its anti-alias filter (lag-1 correlation 0.58 at the '
+                     'filter rate), taken as white: the estimate keeps part of each '
+                     "sample's noise and the next prediction then cancels part of the "
+                     'next, most on the z channels (hull z y^2/S 0.77, cabin z 0.87); '
+                     "antialias_noise='state' carries it (docs/estimator.md)",
+    'rescue_catamaran': 'NIS 6.74 below [6.89, 7.11] (4312 independent): the coloured IMU '
+                        'noise, as on fridsma_cabin (platform z y^2/S 0.75: its prediction '
+                        'error is as large as S - R says, but correlates -0.28 with the '
+                        "reading's noise)",
     'sealab_three_wing': 'NIS 3.46 below [6.51, 6.69] (dim 6.6: clipped readings censored): '
                          'contacts lifting off (not linear); '
                          'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
