@@ -46,7 +46,7 @@ def next_domain_id():
 def ros_env(domain_id=None, *, log_dir=None, extra=None):
     """Return an environment for child nodes, isolated on its own domain and on loopback."""
     # Loopback only, over UDP: not the LOCALHOST range, which brings in shared memory (see
-    # localhost_only_env: a SIGKILLed node's shared-memory port held up the plant in test_faults).
+    # localhost_only_env: a SIGKILLed reader's shared-memory port can hold up its writers).
     env = localhost_only_env(os.environ)
     env['ROS_DOMAIN_ID'] = str(next_domain_id() if domain_id is None else domain_id)
     env['PYTHONUNBUFFERED'] = '1'
