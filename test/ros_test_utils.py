@@ -250,6 +250,22 @@ class InProcessNode:
         except Exception:  # the context shut down under it at teardown
             pass
 
+    def listen(self, msg_type, topic, qos):
+        """Subscribe (once) and collect every message on ``topic``; return the list (grows)."""
+        if topic in self.received:
+            return self.received[topic]
+        messages = self.received.setdefault(topic, [])
+
+        def keep(msg):
+            with self.lock:
+                messages.append(msg)
+        self.node.create_subscription(msg_type, topic, keep, qos)
+        return messages
+
+    def messages(self, topic):
+        with self.lock:
+            return list(self.received.get(topic, []))
+
     def count(self, topic):
         with self.lock:
             return len(self.received.get(topic, []))

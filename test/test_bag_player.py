@@ -99,7 +99,7 @@ class Listener(InProcessNode):
     def __init__(self, domain, monkeypatch, log_dir):
         super().__init__(domain, monkeypatch, log_dir, 'player_test_listener')
 
-    def listen(self, topic, msg_type, reliable):
+    def listen_raw(self, topic, msg_type, reliable):
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE if reliable
@@ -116,12 +116,12 @@ class Listener(InProcessNode):
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Imu
         from std_msgs.msg import Float64MultiArray
-        self.listen(IMU, Imu, reliable=False)
-        self.listen(COMMAND, Float64MultiArray, reliable=True)
+        self.listen_raw(IMU, Imu, reliable=False)
+        self.listen_raw(COMMAND, Float64MultiArray, reliable=True)
         if clock:
-            self.listen(CLOCK, Clock, reliable=False)
+            self.listen_raw(CLOCK, Clock, reliable=False)
         for topic in extra:
-            self.listen(topic, Float64MultiArray, reliable=True)
+            self.listen_raw(topic, Float64MultiArray, reliable=True)
 
     def messages(self, topic):
         """[(time.monotonic() in the callback, bytes)] of one topic."""

@@ -58,12 +58,8 @@ def test_a_node_on_ros_env_talks_over_udp_on_loopback_without_shared_memory(
     talker = RunningProcess([sys.executable, fixture('talker.py'), '--ros-args',
                              '-p', 'rate_hz:=100.0'], env)
     try:
-        def keep(msg):
-            with peer.lock:
-                peer.received.setdefault('chatter', []).append(msg.data)
-        peer.node.create_subscription(
-            Float64, 'chatter', keep,
-            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        peer.listen(Float64, 'chatter',
+                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         assert wait_for(lambda: peer.count('chatter') >= 20, 30.0), talker.text()[-3000:]
         sockets = udp_sockets(talker.pid)
         segments, threads = shared_memory_use(talker.pid)
@@ -93,12 +89,8 @@ def test_participants_past_the_default_initial_peer_range_find_each_other(tmp_pa
         assert wait_for(lambda: all(len(udp_sockets(t.pid)) >= 3 for t in talkers), 30.0)
         peer = InProcessNode(int(env['ROS_DOMAIN_ID']), monkeypatch, tmp_path, 'range_peer')
         for index in range(6):
-            def keep(msg, topic=f'chatter_{index}'):
-                with peer.lock:
-                    peer.received.setdefault(topic, []).append(msg.data)
-            peer.node.create_subscription(
-                Float64, f'chatter_{index}', keep,
-                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            peer.listen(Float64, f'chatter_{index}',
+                        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         heard = wait_for(lambda: all(peer.count(f'chatter_{i}') > 0 for i in range(6)), 30.0)
         counts = {i: peer.count(f'chatter_{i}') for i in range(6)}
     finally:

@@ -348,6 +348,22 @@ def wait_matched(peer, publishers, subscribed_topics, proc):
 
 
 @contextlib.contextmanager
+def node_with_peer(node, params, tmp_path, monkeypatch):
+    """``node`` with ``params`` as a subprocess on a fresh domain, and the test's Peer there:
+    yields (proc, peer); the peer is closed and the process stopped on the way out."""
+    domain = next_domain_id()
+    proc = start_node(node, params, tmp_path, domain)
+    peer = None
+    try:
+        peer = Peer(domain, monkeypatch)
+        yield proc, peer
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.cleanup()
+
+
+@contextlib.contextmanager
 def state_estimator_with_peer(tmp_path, monkeypatch, mounts, outputs=('estimate/odom',)):
     """The state estimator of scenario default as a subprocess, and the test's peer matched to
     it, watching diagnostics: yields (proc, peer, imu publishers, stroke, command, {output:
@@ -355,21 +371,14 @@ def state_estimator_with_peer(tmp_path, monkeypatch, mounts, outputs=('estimate/
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
     from sealab_ros.nodes.common import RELIABLE_QOS
-    domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'default'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('state_estimator', {'scenario': 'default'}, tmp_path,
+                        monkeypatch) as (proc, peer):
         peer.watch_diagnostics()
         imu_pub, stroke_pub, command_pub = state_estimator_inputs(peer, mounts)
         types = {'estimate/odom': Odometry, 'estimate/suspension': JointState}
         collected = {topic: peer.collect(types[topic], topic, RELIABLE_QOS) for topic in outputs}
         wait_matched(peer, [*imu_pub.values(), stroke_pub, command_pub], list(outputs), proc)
         yield proc, peer, imu_pub, stroke_pub, command_pub, collected
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 def state_estimator_inputs(peer, mounts):
@@ -415,12 +424,8 @@ def test_state_estimator_node(tmp_path, monkeypatch):
     groups = [(stamp, [(name, value) for _, name, value in group])
               for stamp, group in itertools.groupby(events, key=lambda e: e[0])]
     expected, offline, answered_after = offline_estimates(events, groups)
-    domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'default', 'filter': 'heave'},
-                      tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('state_estimator', {'scenario': 'default', 'filter': 'heave'}, tmp_path,
+                        monkeypatch) as (proc, peer):
         peer.watch_diagnostics()
         imu_pub = {
             'cabin': peer.node.create_publisher(Imu, f'imu/{CABIN_IMU}', RELIABLE_QOS),
@@ -498,10 +503,6 @@ def test_state_estimator_node(tmp_path, monkeypatch):
         assert int(values['restarts']) == 1 and int(values['duplicates']) == 0
         assert float(values['accel_noise']) == ACCEL_NOISE  # the node's default
         assert proc.process.poll() is None
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 STATE_STAMPS = 300
@@ -694,11 +695,8 @@ def test_state_estimator_node_runs_the_unscented_filter_for_a_craft_that_jumps(
         tmp_path, monkeypatch):
     """filter:=auto (the default) on sealab_cruise, whose skids are dry most of the time in
     the design sea: the node builds the UKF and says so."""
-    domain = next_domain_id()
-    proc = start_node('state_estimator', {'scenario': 'sealab_cruise'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('state_estimator', {'scenario': 'sealab_cruise'}, tmp_path,
+                        monkeypatch) as (proc, peer):
         peer.watch_diagnostics()
         status = peer.wait_status('state_estimator', 0.0, lambda s: 'filter' in s[2],
                                   timeout=WAIT)
@@ -708,10 +706,6 @@ def test_state_estimator_node_runs_the_unscented_filter_for_a_craft_that_jumps(
         assert float(values['lift_off_fraction']) > 0.95
         assert 'unscented state filter (59 states)' in proc.text()
         assert proc.process.poll() is None
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 def _imu_msg(stamp_ns, f_z, name):
@@ -788,11 +782,8 @@ class ControllerRig:
 
 @pytest.mark.ros
 def test_damper_controller_passive_and_stale_fallback(tmp_path, monkeypatch):
-    domain = next_domain_id()
-    proc = start_node('damper_controller', {'scenario': 'default'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('damper_controller', {'scenario': 'default'}, tmp_path,
+                        monkeypatch) as (proc, peer):
         rig = ControllerRig(peer, proc)
         n = 40
         for p in range(n):
@@ -826,20 +817,12 @@ def test_damper_controller_passive_and_stale_fallback(tmp_path, monkeypatch):
         answers = rig.answers()
         assert [stamp for stamp, _ in answers] == [p * PERIOD_NS for p in range(n + 1)]
         assert 'no input for 0.5 s' in proc.text() and 'input is back' in proc.text()
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 @pytest.mark.ros
 def test_damper_controller_skyhook_on_off(tmp_path, monkeypatch):
-    domain = next_domain_id()
-    proc = start_node('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off'},
-                      tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off'},
+                        tmp_path, monkeypatch) as (proc, peer):
         rig = ControllerRig(peer, proc)
         # (v_s, s_dot) -> c_max when v_s * s_dot > 0, else c_min.
         cases = [(0.3, 0.2), (0.3, -0.2), (-0.3, -0.2), (-0.3, 0.2), (0.0, 0.2), (0.3, 0.0),
@@ -864,20 +847,13 @@ def test_damper_controller_skyhook_on_off(tmp_path, monkeypatch):
         values = status[3]
         assert (int(values['fallback']), int(values['rejected']), int(values['duplicates'])) \
             == (1, 5, 4)
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 @pytest.mark.ros
 def test_damper_controller_truth_source_uses_each_attachment_point(tmp_path, monkeypatch):
-    domain = next_domain_id()
-    proc = start_node('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off',
-                                            'source': 'truth'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off',
+                                              'source': 'truth'},
+                        tmp_path, monkeypatch) as (proc, peer):
         rig = ControllerRig(peer, proc, source='truth')
         # Heave 0.1 m/s, roll rate 0.5 rad/s: left upper point (y = +0.815 m) rises at 0.51 m/s,
         # the right one sinks at 0.31 m/s; both strokes extend: left hard, right soft.
@@ -885,10 +861,6 @@ def test_damper_controller_truth_source_uses_each_attachment_point(tmp_path, mon
         assert effort == [C_MAX, C_MIN]
         assert rig.send(PERIOD_NS, 0.1, [0.01, 0.01], [0.1, -0.1], roll_rate=0.0) == \
             [C_MAX, C_MIN]
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()
 
 
 def test_damper_controller_knows_which_suspensions_the_cabin_carries():
@@ -962,12 +934,9 @@ def test_damper_controller_lockstep_fallback_answers_each_sim_stamp_once(tmp_pat
     from collections import Counter
     from rosgraph_msgs.msg import Clock
     from sealab_ros.nodes.common import CLOCK_QOS
-    domain = next_domain_id()
-    proc = start_node('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off',
-                                            'use_sim_time': 'true'}, tmp_path, domain)
-    peer = None
-    try:
-        peer = Peer(domain, monkeypatch)
+    with node_with_peer('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off',
+                                              'use_sim_time': 'true'},
+                        tmp_path, monkeypatch) as (proc, peer):
         clock_pub = peer.node.create_publisher(Clock, '/clock', CLOCK_QOS)
         rig = ControllerRig(peer, proc)
         t0 = 10 * 1_000_000_000  # the plant's clock stands at t0, waiting for its command
@@ -1010,7 +979,3 @@ def test_damper_controller_lockstep_fallback_answers_each_sim_stamp_once(tmp_pat
         per_stamp = Counter(stamp_of(msg) for _, msg in rig.commands)
         assert max(per_stamp.values()) == 1, per_stamp
         assert {t0, t1, t2, t3} <= set(per_stamp)
-    finally:
-        if peer is not None:
-            peer.close()
-        proc.cleanup()

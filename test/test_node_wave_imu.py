@@ -48,22 +48,6 @@ class Peer(InProcessNode):
         super().__init__(place.domain_id, monkeypatch, log_dir, 'test_peer',
                          namespace=place.namespace)
 
-    def listen(self, msg_type, topic, qos):
-        """Subscribe (once) and collect every message on ``topic``; return the list (grows)."""
-        if topic in self.received:
-            return self.received[topic]
-        messages = self.received.setdefault(topic, [])
-
-        def keep(msg):
-            with self.lock:
-                messages.append(msg)
-        self.node.create_subscription(msg_type, topic, keep, qos)
-        return messages
-
-    def messages(self, topic):
-        with self.lock:
-            return list(self.received.get(topic, []))
-
 
 class Place(NamedTuple):
     """Where a test's nodes run: a DDS domain and a namespace."""
