@@ -143,8 +143,12 @@ def _vessel(args):
     for name, p in info['static_contact_load_N'].items():
         print(f'  static contact load {name}: {p:.1f} N')
     for mode in modes(model):
-        print(f'  mode {mode.dominant_dof:<20} f_n {mode.natural_frequency_hz:7.3f} Hz  '
-              f'zeta {mode.damping_ratio:6.3f}')
+        if abs(mode.eigenvalue.imag) > 0.0 or mode.eigenvalue.real == 0.0:
+            print(f'  mode {mode.dominant_dof:<20} f_n {mode.natural_frequency_hz:7.3f} Hz  '
+                  f'zeta {mode.damping_ratio:6.3f}')
+        else:   # one root of an overdamped pair (or a lone decay): no frequency, a time constant
+            print(f'  mode {mode.dominant_dof:<20} real root, time constant '
+                  f'{-1.0 / mode.eigenvalue.real:7.3f} s (overdamped)')
     return 0
 
 

@@ -145,3 +145,16 @@ def test_vessel_verb_prints_modes(capsys):
     printed = capsys.readouterr().out
     assert 'static deflection suspension_front: 699.3 mm' in printed
     assert 'zeta' in printed
+
+
+def test_vessel_verb_prints_an_overdamped_root_as_a_time_constant(capsys):
+    """The three-wing craft's hull heave has real roots: a time constant, not 'zeta 1.000'."""
+    from sealab_ros.core.linear_analysis import modes
+    from sealab_ros.core.model import build_model
+    real = [m for m in modes(build_model('sealab_three_wing')) if m.eigenvalue.imag == 0.0]
+    assert real
+    assert main(['vessel', 'sealab_three_wing']) == 0
+    printed = capsys.readouterr().out
+    for root in real:
+        assert f'time constant {-1.0 / root.eigenvalue.real:7.3f} s (overdamped)' in printed
+    assert 'zeta  1.000' not in printed
