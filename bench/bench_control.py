@@ -97,6 +97,22 @@ def row(case, name, gains, source, f, base, limit):
           f'{100 * f.at_max:.0f} % |', flush=True)
 
 
+def search(model, sc, law, settings, t, u, ud, since, hits, report=None):
+    """(figures, params) of a law's best gain setting on one sea, from the true state: the
+    lowest RMS a_z among the settings with no more end-stop hits than ``hits`` (the best
+    passive setting's), or among all of them if none has. ``report(f, params)`` sees each."""
+    tried = []
+    for params in settings:
+        f, _ = cl.run_law(model, spec_of(model, law, params), 'truth', t, u, ud,
+                          sc.control_every, sc.internal_dt, since=since, scenario=sc,
+                          seed=sc.seed)
+        tried.append((f, params))
+        if report is not None:
+            report(f, params)
+    allowed = [x for x in tried if x[0].end_stop_hits <= hits]
+    return min(allowed or tried, key=lambda x: x[0].accel_rms)
+
+
 def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea, quick):
     sc = load_scenario(scenario_name)
     sc = dataclasses.replace(sc, duration=duration, **({'sea': {**sc.sea, **sea}} if sea else {}))
@@ -133,20 +149,14 @@ def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea
     for law, settings in grid(model).items():
         if quick:
             settings = settings[:1]
-        tried = []
-        for params in settings:
-            f, _ = cl.run_law(model, spec_of(model, law, params), 'truth', t, u, ud,
-                              sc.control_every, sc.internal_dt, since=since, scenario=sc,
-                              seed=sc.seed)
-            tried.append((f, params))
-            if len(settings) > 1:
+
+        def report(f, params, law=law, many=len(settings) > 1):
+            if many:
                 print(f'|  | ({law} search) | {label(params)} | truth | {f.accel_rms:.3f} | '
                       f'{100 * (1 - f.accel_rms / base):+.1f} % |  |  |  |  | '
                       f'{f.end_stop_hits} |', flush=True)
-        # Best by acceleration among those with no more end-stop hits than the best passive.
-        allowed = [x for x in tried if x[0].end_stop_hits <= passive[best_c].end_stop_hits]
-        f, params = min(allowed or tried, key=lambda x: x[0].accel_rms)
-        best[law] = (f, params)
+        best[law] = search(model, sc, law, settings, t, u, ud, since,
+                           passive[best_c].end_stop_hits, report)
     for law, (f, params) in best.items():
         row(name, law, label(params), 'truth', f, base, limit)
         try:

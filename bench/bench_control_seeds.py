@@ -1,0 +1,221 @@
+"""Do the damper-law comparison's winners hold on seas they were not tuned on? (a bench)
+
+    PYTHONPATH=. python bench/bench_control_seeds.py [--seeds 8] [--estimate] [--quick]
+                                                    [--case NAME] [--out DIR]
+
+bench_control.py picks each law's gains, and the best passive setting, on one seeded sea (the
+scenario's own seed) and reports the cut on that same sea: an in-sample figure of one short
+record. Here the same search is run on that tuning seed, and then the tuned passive setting
+and every law at its tuned gains are run again on ``--seeds`` other realisations of the same
+sea state (seeds ``seed + 1 .. seed + M``: same spectrum, new phases), from the true state.
+The comparison is paired (common random numbers: every setting sees the same M seas), so the
+per-seed cut ``1 - a_law / a_passive`` has a much smaller spread than either RMS; its mean is
+given with a Student-t 95 % interval over the M seeds (scipy.stats.t). The issue's goal, a cut
+of 30 % or more with no more end-stop hits than the best passive setting, is checked per seed.
+Also given: the cut against the best passive setting of each seed in hindsight (the passive
+setting tuned on that very sea, the harder comparison).
+
+``--estimate`` also runs each case's best law (by the tuning seed, from the true state) from
+the state filter the state_estimator node runs, on the same M seeds (its IMU draws follow the
+seed). Only the random seas are run: a regular sea or the 0.8 Hz impact input is the same sea
+for every seed. ``--out``: a PNG per case of the per-seed cuts.
+"""
+import argparse
+import dataclasses
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from scipy import stats
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bench_control as bc  # noqa: E402  (the tuning grid and search are bench_control's)
+
+from sealab_ros.core import closed_loop as cl  # noqa: E402
+from sealab_ros.core.errors import InputError  # noqa: E402
+from sealab_ros.core.scenario import load_scenario, sea_record  # noqa: E402
+
+#: Sea types whose realisation does not depend on the seed.
+DETERMINISTIC_SEAS = ('regular', 'impact')
+GOAL_CUT = 0.30
+CONFIDENCE = 0.95
+
+
+def case_scenario(scenario_name, duration, sea, seed=None):
+    sc = load_scenario(scenario_name)
+    changes = {'duration': duration}
+    if sea:
+        changes['sea'] = {**sc.sea, **sea}
+    if seed is not None:
+        changes['seed'] = seed
+    return dataclasses.replace(sc, **changes)
+
+
+def passive_runs(model, t, u, ud, settings, since):
+    return {c: cl.run_passive(model, t, u, ud, damping=np.full(model.n_suspensions, c),
+                              since=since)[0] for c in settings}
+
+
+def tune(name, scenario_name, duration, passive_settings, sea, quick):
+    """On the tuning seed: (scenario, model, best passive c, {law: (figures, params)}, passive
+    figures), as bench_control's search finds them."""
+    sc = case_scenario(scenario_name, duration, sea)
+    model = sc.model()
+    t, u, ud, _ = sea_record(sc, model)
+    since = sc.ramp_time + 2.0
+    passive = passive_runs(model, t, u, ud, passive_settings, since)
+    best_c = min(passive, key=lambda c: passive[c].accel_rms)
+    hits = passive[best_c].end_stop_hits
+    laws = {}
+    for law, settings in bc.grid(model).items():
+        laws[law] = bc.search(model, sc, law, settings[:1] if quick else settings, t, u, ud,
+                              since, hits)
+    return sc, model, best_c, laws, passive
+
+
+def mean_interval(values):
+    """(mean, half-width of its two-sided CONFIDENCE Student-t interval) of a sample."""
+    values = np.asarray(values, float)
+    if len(values) < 2:
+        return float(values.mean()), math.nan
+    half = stats.t.ppf(0.5 + CONFIDENCE / 2, len(values) - 1) * values.std(ddof=1) / math.sqrt(
+        len(values))
+    return float(values.mean()), float(half)
+
+
+def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=None):
+    """Per seed: passive figures of every setting, each law's figures at its tuned gains (from
+    the truth) and, for ``estimate_law``, from the estimate. Prints a line per seed."""
+    rows = []
+    for k, seed in enumerate(seeds):
+        start = time.perf_counter()
+        s = dataclasses.replace(sc, seed=seed)
+        t, u, ud, _ = sea_record(s, model)
+        since = s.ramp_time + 2.0
+        passive = passive_runs(model, t, u, ud, passive_settings, since)
+        truth = {}
+        for law, (_, params) in laws.items():
+            truth[law], _ = cl.run_law(model, bc.spec_of(model, law, params), 'truth', t, u, ud,
+                                       s.control_every, s.internal_dt, since=since,
+                                       scenario=s, seed=seed)
+        estimated = None
+        if estimate_law is not None:
+            try:
+                estimated, _ = cl.run_law(model, bc.spec_of(model, estimate_law,
+                                                            laws[estimate_law][1]),
+                                          'estimate', t, u, ud, s.control_every,
+                                          s.internal_dt, since=since, scenario=s, seed=seed)
+            except InputError as refused:
+                print(f'  seed {seed}: {estimate_law} not run from the estimate: {refused}')
+        rows.append((seed, passive, truth, estimated))
+        best = min(truth, key=lambda law: truth[law].accel_rms)
+        print(f'  seed {seed} ({k + 1}/{len(seeds)}, {time.perf_counter() - start:.0f} s): '
+              f'passive {best_c:g} {passive[best_c].accel_rms:.3f} m/s^2 '
+              f'({passive[best_c].end_stop_hits} hits), lowest law {best} '
+              f'{truth[best].accel_rms:.3f} ({truth[best].end_stop_hits} hits)', flush=True)
+    return rows
+
+
+def summarise(name, best_c, laws, tuning_passive, rows, estimate_law):
+    """Print the table; return {law: per-seed cuts} for the plot."""
+    base_tuning = tuning_passive[best_c]
+    cuts = {}
+    print(f'\n### {name}: {len(rows)} seeds besides the tuning seed; passive {best_c:g} N s/m '
+          f'(best on the tuning seed); cut = 1 - RMS a_z(law) / RMS a_z(passive), per seed\n')
+    print('| law | gains | tuning seed cut | mean cut (95 % interval) | min / max | seeds at '
+          '>= 30 % | seeds with more hits than passive | hits law / passive | mean cut vs '
+          'hindsight-best passive |')
+    print('|---|---|---|---|---|---|---|---|---|')
+
+    def line(label, gains, in_sample, figs):
+        base = [r[1][best_c] for r in rows]
+        cut = np.array([1.0 - f.accel_rms / b.accel_rms for f, b in zip(figs, base)])
+        hindsight = np.array([1.0 - f.accel_rms / min(p.accel_rms for p in r[1].values())
+                              for f, r in zip(figs, rows)])
+        more_hits = sum(f.end_stop_hits > b.end_stop_hits for f, b in zip(figs, base))
+        goal = sum((c >= GOAL_CUT) and (f.end_stop_hits <= b.end_stop_hits)
+                   for c, f, b in zip(cut, figs, base))
+        mean, half = mean_interval(cut)
+        hmean, hhalf = mean_interval(hindsight)
+        print(f'| {label} | {gains} | {100 * in_sample:+.1f} % | {100 * mean:+.1f} % '
+              f'(+- {100 * half:.1f}) | {100 * cut.min():+.1f} / {100 * cut.max():+.1f} % | '
+              f'{goal} of {len(rows)} | {more_hits} | '
+              f'{sum(f.end_stop_hits for f in figs)} / {sum(b.end_stop_hits for b in base)} | '
+              f'{100 * hmean:+.1f} % (+- {100 * hhalf:.1f}) |', flush=True)
+        return cut
+
+    for law, (f_tuned, params) in laws.items():
+        in_sample = 1.0 - f_tuned.accel_rms / base_tuning.accel_rms
+        cuts[law] = line(law, bc.label(params), in_sample, [r[2][law] for r in rows])
+    if estimate_law is not None and all(r[3] is not None for r in rows):
+        cuts[f'{estimate_law} (estimate)'] = line(
+            f'{estimate_law}, from the estimate', bc.label(laws[estimate_law][1]), math.nan,
+            [r[3] for r in rows])
+    return cuts
+
+
+def plot(name, cuts, out):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    labels = list(cuts)
+    for i, law in enumerate(labels):
+        values = 100 * cuts[law]
+        ax.plot(np.full(len(values), i), values, 'o', alpha=0.6)
+        mean, half = mean_interval(values)
+        ax.errorbar(i + 0.2, mean, yerr=half, fmt='k_', capsize=4)
+    ax.axhline(100 * GOAL_CUT, color='r', ls='--', lw=1, label='goal 30 %')
+    ax.axhline(0.0, color='grey', lw=0.8)
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha='right', fontsize=8)
+    ax.set_ylabel('cut of RMS a_z vs tuned passive (%)')
+    ax.set_title(f'{name}: per-seed cuts (dots) and mean with 95 % interval (bars)')
+    ax.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(out, f'control_seeds_{name}.png')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=8, help='seas besides the tuning seed')
+    parser.add_argument('--estimate', action='store_true',
+                        help="also run each case's best law from the state filter's estimate")
+    parser.add_argument('--quick', action='store_true', help='first gain of each law only')
+    parser.add_argument('--case', action='append', choices=[c[0] for c in bc.CASES],
+                        help='run only these cases')
+    parser.add_argument('--out', default=None, help='folder for the PNGs')
+    args = parser.parse_args(argv)
+    if args.seeds < 2:
+        parser.error(f'--seeds {args.seeds}: must be at least 2 (an interval needs two)')
+    start = time.perf_counter()
+    for name, scenario_name, duration, _, passive_settings, sea in bc.CASES:
+        if args.case and name not in args.case:
+            continue
+        sc = case_scenario(scenario_name, duration, sea)
+        if sc.sea.get('type') in DETERMINISTIC_SEAS:
+            print(f'\n{name}: skipped (a {sc.sea["type"]} sea is the same for every seed)')
+            continue
+        print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
+        sc, model, best_c, laws, passive = tune(name, scenario_name, duration,
+                                                passive_settings, sea, args.quick)
+        hits = passive[best_c].end_stop_hits
+        ok = {law: v for law, v in laws.items() if v[0].end_stop_hits <= hits} or laws
+        best_law = min(ok, key=lambda law: ok[law][0].accel_rms)
+        seeds = [sc.seed + 1 + i for i in range(args.seeds)]
+        rows = run_seeds(sc, model, best_c, laws, passive_settings, seeds,
+                         best_law if args.estimate else None)
+        cuts = summarise(name, best_c, laws, passive, rows, best_law if args.estimate
+                         else None)
+        if args.out:
+            os.makedirs(args.out, exist_ok=True)
+            print(f'\nwrote {plot(name, cuts, args.out)}')
+    print(f'\nbench_control_seeds: {time.perf_counter() - start:.0f} s')
+
+
+if __name__ == '__main__':
+    sys.exit(main())
