@@ -1,7 +1,7 @@
 """Do the damper-law comparison's winners hold on seas they were not tuned on? (a bench)
 
-    PYTHONPATH=. python bench/bench_control_seeds.py [--seeds 8] [--estimate] [--quick]
-                                                    [--case NAME] [--out DIR]
+    PYTHONPATH=. python bench/bench_control_seeds.py [--seeds 8] [--guard] [--estimate]
+                                                    [--quick] [--case NAME] [--out DIR]
 
 bench_control.py picks each law's gains, and the best passive setting, on one seeded sea (the
 scenario's own seed) and reports the cut on that same sea: an in-sample figure of one short
@@ -15,10 +15,14 @@ of 30 % or more with no more end-stop hits than the best passive setting, is che
 Also given: the cut against the best passive setting of each seed in hindsight (the passive
 setting tuned on that very sea, the harder comparison).
 
-``--estimate`` also runs each case's best law (by the tuning seed, from the true state) from
-the state filter the state_estimator node runs, on the same M seeds (its IMU draws follow the
-seed). Only the random seas are run: a regular sea or the 0.8 Hz impact input is the same sea
-for every seed. ``--out``: a PNG per case of the per-seed cuts.
+``--guard`` adds each law at its tuned gains inside the end-stop guard (damper_laws.
+EndStopGuard at its defaults, chosen beforehand and not tuned: the command ramps to c_max over
+the last 30 % of the way to a stop, on the stroke predicted 20 ms ahead). ``--estimate`` also
+runs each case's best law (by the tuning seed, from the true state, among those with no more
+end-stop hits there than the passive setting) from the state filter the state_estimator node
+runs, on the same M seeds (its IMU draws follow the seed). Only the random seas are run: a
+regular sea or the 0.8 Hz impact input is the same sea for every seed. ``--out``: a PNG per
+case of the per-seed cuts.
 """
 import argparse
 import dataclasses
@@ -58,9 +62,13 @@ def passive_runs(model, t, u, ud, settings, since):
                               since=since)[0] for c in settings}
 
 
-def tune(name, scenario_name, duration, passive_settings, sea, quick):
-    """On the tuning seed: (scenario, model, best passive c, {law: (figures, params)}, passive
-    figures), as bench_control's search finds them."""
+GUARD = ' + end-stop guard'
+
+
+def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=False):
+    """On the tuning seed: (scenario, model, best passive c, {label: (figures, params, spec)},
+    passive figures), as bench_control's search finds them; with ``guard`` each law also
+    inside EndStopGuard at the same gains (label ``law + end-stop guard``)."""
     sc = case_scenario(scenario_name, duration, sea)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
@@ -70,8 +78,14 @@ def tune(name, scenario_name, duration, passive_settings, sea, quick):
     hits = passive[best_c].end_stop_hits
     laws = {}
     for law, settings in bc.grid(model).items():
-        laws[law] = bc.search(model, sc, law, settings[:1] if quick else settings, t, u, ud,
+        f, params = bc.search(model, sc, law, settings[:1] if quick else settings, t, u, ud,
                               since, hits)
+        laws[law] = (f, params, bc.spec_of(model, law, params))
+        if guard:
+            spec = {**laws[law][2], 'end_stop_guard': True}
+            f, _ = cl.run_law(model, spec, 'truth', t, u, ud, sc.control_every, sc.internal_dt,
+                              since=since, scenario=sc, seed=sc.seed)
+            laws[law + GUARD] = (f, params, spec)
     return sc, model, best_c, laws, passive
 
 
@@ -96,15 +110,13 @@ def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=Non
         since = s.ramp_time + 2.0
         passive = passive_runs(model, t, u, ud, passive_settings, since)
         truth = {}
-        for law, (_, params) in laws.items():
-            truth[law], _ = cl.run_law(model, bc.spec_of(model, law, params), 'truth', t, u, ud,
-                                       s.control_every, s.internal_dt, since=since,
-                                       scenario=s, seed=seed)
+        for law, (_, _, spec) in laws.items():
+            truth[law], _ = cl.run_law(model, spec, 'truth', t, u, ud, s.control_every,
+                                       s.internal_dt, since=since, scenario=s, seed=seed)
         estimated = None
         if estimate_law is not None:
             try:
-                estimated, _ = cl.run_law(model, bc.spec_of(model, estimate_law,
-                                                            laws[estimate_law][1]),
+                estimated, _ = cl.run_law(model, laws[estimate_law][2],
                                           'estimate', t, u, ud, s.control_every,
                                           s.internal_dt, since=since, scenario=s, seed=seed)
             except InputError as refused:
@@ -139,14 +151,15 @@ def summarise(name, best_c, laws, tuning_passive, rows, estimate_law):
                    for c, f, b in zip(cut, figs, base))
         mean, half = mean_interval(cut)
         hmean, hhalf = mean_interval(hindsight)
-        print(f'| {label} | {gains} | {100 * in_sample:+.1f} % | {100 * mean:+.1f} % '
+        tuned = '-' if math.isnan(in_sample) else f'{100 * in_sample:+.1f} %'
+        print(f'| {label} | {gains} | {tuned} | {100 * mean:+.1f} % '
               f'(+- {100 * half:.1f}) | {100 * cut.min():+.1f} / {100 * cut.max():+.1f} % | '
               f'{goal} of {len(rows)} | {more_hits} | '
               f'{sum(f.end_stop_hits for f in figs)} / {sum(b.end_stop_hits for b in base)} | '
               f'{100 * hmean:+.1f} % (+- {100 * hhalf:.1f}) |', flush=True)
         return cut
 
-    for law, (f_tuned, params) in laws.items():
+    for law, (f_tuned, params, _) in laws.items():
         in_sample = 1.0 - f_tuned.accel_rms / base_tuning.accel_rms
         cuts[law] = line(law, bc.label(params), in_sample, [r[2][law] for r in rows])
     if estimate_law is not None and all(r[3] is not None for r in rows):
@@ -183,6 +196,8 @@ def plot(name, cuts, out):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=8, help='seas besides the tuning seed')
+    parser.add_argument('--guard', action='store_true',
+                        help='also each law inside the end-stop guard (EndStopGuard defaults)')
     parser.add_argument('--estimate', action='store_true',
                         help="also run each case's best law from the state filter's estimate")
     parser.add_argument('--quick', action='store_true', help='first gain of each law only')
@@ -198,11 +213,11 @@ def main(argv=None):
             continue
         sc = case_scenario(scenario_name, duration, sea)
         if sc.sea.get('type') in DETERMINISTIC_SEAS:
-            print(f'\n{name}: skipped (a {sc.sea["type"]} sea is the same for every seed)')
+            print(f'\n{name}: skipped (its {sc.sea["type"]} sea is the same for every seed)')
             continue
         print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
         sc, model, best_c, laws, passive = tune(name, scenario_name, duration,
-                                                passive_settings, sea, args.quick)
+                                                passive_settings, sea, args.quick, args.guard)
         hits = passive[best_c].end_stop_hits
         ok = {law: v for law, v in laws.items() if v[0].end_stop_hits <= hits} or laws
         best_law = min(ok, key=lambda law: ok[law][0].accel_rms)

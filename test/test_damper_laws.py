@@ -8,7 +8,8 @@ from hypothesis.extra import numpy as hnp
 
 from sealab_ros.core import damper_laws as dl
 from sealab_ros.core.damper_laws import (
-    ADD, ClippedOptimal, DamperActuator, DamperState, GroundhookContinuous, GroundhookOnOff,
+    ADD, ClippedOptimal, DamperActuator, DamperState, EndStopGuard, GroundhookContinuous,
+    GroundhookOnOff,
     HybridSkyGround, MixedSkyhookADD, Passive, SeaHook, SkyhookContinuous, SkyhookOnOff,
     damper_force, dissipated_power, make_law)
 from sealab_ros.core.errors import InputError
@@ -399,6 +400,70 @@ def test_per_suspension_bounds_and_gains():
 
 
 # --------------------------------------------------------------------------------------------
+# End-stop guard
+# --------------------------------------------------------------------------------------------
+
+def test_end_stop_guard_hand_computed():
+    """Limits -0.1 / +0.2 m, engage 0.5, look-ahead 0.1 s, around on-off skyhook held at
+    c_min (v_s s_dot < 0): the command rises from c_min to c_max over the last half of the way
+    to the stop the stroke is moving towards, on the predicted stroke s + 0.1 s_dot."""
+    law = EndStopGuard(SkyhookOnOff(C_MIN, C_MAX), -0.1, 0.2, engage=0.5, lookahead=0.1)
+    cases = [  # (stroke, stroke rate, expected c)
+        (0.05, 0.5, C_MIN),                          # s_p 0.10 = half way: w 0
+        (0.10, 0.5, C_MIN + 0.5 * (C_MAX - C_MIN)),  # s_p 0.15: w (0.75 - 0.5) / 0.5 = 0.5
+        (0.20, 0.5, C_MAX),                          # s_p 0.25, past the stop: w 1
+        (0.19, -0.5, C_MIN),                         # near the upper stop, moving away
+        (-0.06, -0.2, C_MIN + 0.6 * (C_MAX - C_MIN)),  # s_p -0.08: w (0.8 - 0.5) / 0.5
+        (-0.09, 0.3, C_MIN),                         # near the lower stop, moving away
+        (0.0, 0.0, C_MIN),                           # at rest
+    ]
+    s = DamperState(stroke=[c[0] for c in cases], stroke_rate=[c[1] for c in cases],
+                    sprung_velocity=[-0.1 if c[1] > 0 else 0.1 for c in cases])
+    np.testing.assert_allclose(law.command(s), [c[2] for c in cases], rtol=1e-12)
+    # Where the wrapped law is already hard the guard leaves it there.
+    hard = DamperState(stroke=[0.0, 0.15], stroke_rate=[0.5, 0.5], sprung_velocity=[0.1, 0.1])
+    np.testing.assert_allclose(law.command(hard), [C_MAX, C_MAX])
+    # No stop on a side (inf), per-suspension limits: only the finite side acts.
+    law = EndStopGuard(SkyhookOnOff(C_MIN, C_MAX), [-0.1, -math.inf], [math.inf, 0.2],
+                       engage=0.5, lookahead=0.0)
+    s = DamperState(stroke=[5.0, -5.0], stroke_rate=[1.0, -1.0], sprung_velocity=[-1.0, 1.0])
+    np.testing.assert_allclose(law.command(s), [C_MIN, C_MIN])
+    s = DamperState(stroke=[-0.075, 0.15], stroke_rate=[-1.0, 1.0], sprung_velocity=[1.0, -1.0])
+    np.testing.assert_allclose(law.command(s), [C_MIN + 0.5 * (C_MAX - C_MIN)] * 2)
+
+
+def test_end_stop_guard_from_a_spec_and_its_refusals():
+    limits = (-0.1, 0.2)
+    spec = {'law': 'skyhook_continuous', 'c_sky': 900.0,
+            'end_stop_guard': {'engage': 0.5, 'lookahead': 0.1}}
+    law = make_law(spec, C_MIN, C_MAX, stroke_limits=limits)
+    assert isinstance(law, EndStopGuard) and isinstance(law.law, SkyhookContinuous)
+    assert (law.engage, law.lookahead) == (0.5, 0.1)
+    assert law.law.c_sky == 900.0
+    default = make_law({'law': 'skyhook_on_off', 'end_stop_guard': True}, C_MIN, C_MAX,
+                       stroke_limits=limits)
+    assert (default.engage, default.lookahead) == (dl.END_STOP_ENGAGE, dl.END_STOP_LOOKAHEAD)
+    assert isinstance(make_law({'law': 'skyhook_on_off', 'end_stop_guard': False}, C_MIN,
+                               C_MAX), SkyhookOnOff)
+    refusals = [
+        ({'end_stop_guard': True}, None, 'end_stop_guard'),            # no stroke limits
+        ({'end_stop_guard': {'engage': 1.0}}, limits, 'end_stop_guard.engage'),
+        ({'end_stop_guard': {'lookahead': -0.1}}, limits, 'end_stop_guard.lookahead'),
+        ({'end_stop_guard': {'gain': 2.0}}, limits, 'end_stop_guard.gain'),
+        ({'end_stop_guard': 'yes'}, limits, 'end_stop_guard'),
+        ({'end_stop_guard': True}, (0.1, 0.2), 'stroke_lower'),         # a stop above 0
+        ({'end_stop_guard': True}, (-0.1, [0.2, math.nan]), 'stroke_upper'),
+        ({'end_stop_guard': True, 'c_sky': 1.0}, limits, 'c_sky'),     # the inner law's own
+    ]
+    for extra, stroke_limits, field in refusals:
+        with pytest.raises(InputError) as info:
+            make_law({'law': 'skyhook_on_off', **extra}, C_MIN, C_MAX, source='test',
+                     stroke_limits=stroke_limits)
+        assert info.value.field == field, extra
+        assert info.value.source == 'test'
+
+
+# --------------------------------------------------------------------------------------------
 # Never pushes: every law, 10k adversarial states
 # --------------------------------------------------------------------------------------------
 
@@ -418,7 +483,14 @@ def every_law(c_min=C_MIN, c_max=C_MAX):
         {'law': 'sea_hook', 'gain': 0.0, 'beta': 1.0},
         {'law': 'sea_hook', 'beta': 0.7, 'mode': 'on_off'},
     ]
-    return [make_law(spec, c_min, c_max) for spec in specs]
+    guarded = [
+        ({'law': 'skyhook_on_off', 'end_stop_guard': True}, (-0.1, 0.2)),
+        ({'law': 'sea_hook', 'gain': 2000.0, 'end_stop_guard': {'engage': 0.0, 'lookahead': 1e3}},
+         (-math.inf, 0.3)),
+        ({'law': 'passive', 'c': 300.0, 'end_stop_guard': {'lookahead': 0.0}}, (-0.3, math.inf)),
+    ]
+    return ([make_law(spec, c_min, c_max) for spec in specs]
+            + [make_law(spec, c_min, c_max, stroke_limits=limits) for spec, limits in guarded])
 
 
 def adversarial(rng, n):

@@ -103,7 +103,8 @@ class Controller:
         self.model = model
         self.source = source
         self.law = make_law(law_spec, c_min=model.sus_c_min, c_max=model.sus_c_max,
-                            source=f'closed loop law {law_spec.get("law")}')
+                            source=f'closed loop law {law_spec.get("law")}',
+                            stroke_limits=(model.sus_lower_limit, model.sus_upper_limit))
         # The vessel's dampers unless told otherwise.
         bandwidth_hz = model.sus_bandwidth_hz if bandwidth_hz is None else bandwidth_hz
         self.actuator = DamperActuator(bandwidth_hz=bandwidth_hz, c_min=model.sus_c_min,

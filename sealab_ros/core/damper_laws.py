@@ -17,7 +17,9 @@ damper and :func:`make_law` builds a law from a plain dict (a YAML block).
 
 Laws: :class:`Passive`, :class:`SkyhookOnOff`, :class:`SkyhookContinuous`,
 :class:`GroundhookOnOff`, :class:`GroundhookContinuous`, :class:`HybridSkyGround`,
-:class:`ADD`, :class:`MixedSkyhookADD`, :class:`ClippedOptimal`, :class:`SeaHook`.
+:class:`ADD`, :class:`MixedSkyhookADD`, :class:`ClippedOptimal`, :class:`SeaHook`. Any of them
+can be wrapped in :class:`EndStopGuard` (spec key ``end_stop_guard``), which makes the damper
+hard as a stroke runs into its end stop.
 
 Numerics: every sign test is made on signs, never on products (no underflow to 0, no overflow
 to inf), ratios divide by ``max(|s_dot|, eps)`` and are >= 0 (at worst +inf) before the final
@@ -33,6 +35,11 @@ from sealab_ros.core.errors import InputError, require_range
 
 #: Default stroke-rate guard (m/s) of the continuous laws, see :func:`_hook`.
 S_DOT_EPS = 1e-6
+#: EndStopGuard defaults: the guard starts to act at ENGAGE of the distance from equilibrium
+#: to a stop, on the stroke predicted LOOKAHEAD ahead; 0.02 s is two time constants of the
+#: default 15 Hz damper (tau = 1 / (2 pi 15) = 10.6 ms), the time it needs to go hard.
+END_STOP_ENGAGE = 0.7
+END_STOP_LOOKAHEAD = 0.02
 
 _MODES = ('continuous', 'on_off')
 
@@ -534,6 +541,69 @@ class SeaHook(DamperLaw):
         return _hook(self.gain, q, s_dot, self.eps)
 
 
+class EndStopGuard(DamperLaw):
+    """A law with an end-stop override: the damper goes hard as a stroke runs into its stop.
+
+    The stroke is predicted ``lookahead`` ahead, ``s_p = s + T s_dot`` (the damper cannot go
+    hard at once), and while it moves towards the stop on its side::
+
+        w = clip((s_p - e s_up) / ((1 - e) s_up), 0, 1)     s_dot > 0, upper stop s_up finite
+        w = clip((s_p - e s_lo) / ((1 - e) s_lo), 0, 1)     s_dot < 0, lower stop s_lo finite
+        c = c_law + w (c_max - c_law)
+
+    (``e`` = ``engage``), ``w = 0`` otherwise: moving away from a stop, or no stop on that
+    side. From ``engage`` of the way to a stop the command rises linearly to c_max, and the
+    wrapped law is left alone everywhere else, so isolation is traded for stroke only where the
+    stroke is about to run out. ``c`` lies between the wrapped law's command and c_max, so in
+    range, and the damper still only dissipates. End-stop control of this kind is the usual
+    companion of skyhook in semi-active seat suspensions (e.g. McManus, St. Clair, Boileau,
+    Boutin and Rakheja, J. Sound Vib. 253 (2002) 313-327).
+
+    ``stroke_lower`` < 0 < ``stroke_upper`` are the stroke limits about equilibrium (m; one or
+    one per suspension, +-inf for none), as a vessel file's ``stroke_limits``; the bounds are
+    the wrapped law's.
+    """
+
+    name = 'end_stop_guard'
+    optional = ('engage', 'lookahead')
+
+    def __init__(self, law, stroke_lower, stroke_upper, engage=END_STOP_ENGAGE,
+                 lookahead=END_STOP_LOOKAHEAD):
+        src = 'EndStopGuard'
+        if not isinstance(law, DamperLaw):
+            raise InputError(src, 'law', type(law).__name__, 'must be a DamperLaw')
+        self.law = law
+        self.engage = require_range(src, 'engage', engage, low=0.0, high=1.0,
+                                    high_inclusive=False)
+        self.lookahead = require_range(src, 'lookahead', lookahead, low=0.0, unit='s')
+        self.stroke_lower = _limits(src, 'stroke_lower', stroke_lower, -1.0)
+        self.stroke_upper = _limits(src, 'stroke_upper', stroke_upper, 1.0)
+        super().__init__(law.c_min, law.c_max)
+
+    def _command(self, state):
+        c = self.law.command(state)
+        s, s_dot = state.stroke, state.stroke_rate
+        upper = np.broadcast_to(self.stroke_upper, (state.n,))
+        lower = np.broadcast_to(self.stroke_lower, (state.n,))
+        with np.errstate(over='ignore', invalid='ignore'):
+            predicted = s + self.lookahead * s_dot
+            # (s_p / limit - e) / (1 - e): the share of the last (1 - e) of the way used.
+            w_up = np.where(np.isfinite(upper) & (s_dot > 0.0),
+                            (predicted / np.where(np.isfinite(upper), upper, 1.0)
+                             - self.engage) / (1.0 - self.engage), 0.0)
+            w_lo = np.where(np.isfinite(lower) & (s_dot < 0.0),
+                            (predicted / np.where(np.isfinite(lower), lower, -1.0)
+                             - self.engage) / (1.0 - self.engage), 0.0)
+            # An overflowing prediction (s_dot near 1e308) is as far past the stop as it gets.
+            w = np.clip(np.nan_to_num(np.maximum(w_up, w_lo), nan=1.0, posinf=1.0), 0.0, 1.0)
+            return c + w * (np.broadcast_to(self.c_max, (state.n,)) - c)
+
+    def __repr__(self):
+        return (f'EndStopGuard({self.law!r}, engage={self.engage!r}, '
+                f'lookahead={self.lookahead!r}, stroke_lower={self.stroke_lower!r}, '
+                f'stroke_upper={self.stroke_upper!r})')
+
+
 # --------------------------------------------------------------------------------------------
 # Damper bandwidth
 # --------------------------------------------------------------------------------------------
@@ -615,13 +685,16 @@ LAWS = {cls.name: cls for cls in (Passive, SkyhookOnOff, SkyhookContinuous, Grou
                                   ClippedOptimal, SeaHook)}
 
 
-def make_law(spec, c_min, c_max, source='damper law'):
+def make_law(spec, c_min, c_max, source='damper law', stroke_limits=None):
     """Build a law from a plain dict, e.g. ``{'law': 'skyhook_continuous', 'c_sky': 900.0}``.
 
     ``spec['law']`` is one of :data:`LAWS`; the other keys are the law's constructor parameters
     (its ``required`` and ``optional``); ``c_min``/``c_max`` come from the damper and are not
-    spec keys. An unknown law, an unknown or missing key and an out-of-range value raise
-    :class:`InputError` naming ``source`` and the field.
+    spec keys. ``end_stop_guard`` (a mapping of EndStopGuard's ``engage`` / ``lookahead``, or
+    true for its defaults; false or absent: none) wraps the law in :class:`EndStopGuard`, with
+    ``stroke_limits`` = (lower, upper) from the vessel (``VesselModel.sus_lower_limit`` /
+    ``sus_upper_limit``). An unknown law, an unknown or missing key and an out-of-range value
+    raise :class:`InputError` naming ``source`` and the field.
     """
     if not isinstance(spec, Mapping):
         raise InputError(source, 'spec', spec, "must be a mapping with a 'law' key")
@@ -631,6 +704,10 @@ def make_law(spec, c_min, c_max, source='damper law'):
         raise InputError(source, 'law', law, f'must be one of {names}')
     cls = LAWS[law]
     params = {key: value for key, value in spec.items() if key != 'law'}
+    guard = params.pop('end_stop_guard', None)
+    if guard is not None and guard is not False:
+        inner = make_law({'law': law, **params}, c_min, c_max, source)
+        return _guarded(inner, guard, stroke_limits, source)
     allowed = cls.required + cls.optional
     for key in params:
         if key not in allowed:
@@ -649,6 +726,45 @@ def make_law(spec, c_min, c_max, source='damper law'):
 # --------------------------------------------------------------------------------------------
 # Helpers
 # --------------------------------------------------------------------------------------------
+
+def _guarded(inner, guard, stroke_limits, source):
+    """EndStopGuard of ``inner`` from a spec's ``end_stop_guard`` value (see make_law)."""
+    allowed = ("must be true (the defaults) or a mapping of 'engage' (0 <= e < 1) and "
+               "'lookahead' (s >= 0)")
+    if guard is True:
+        guard = {}
+    if not isinstance(guard, Mapping):
+        raise InputError(source, 'end_stop_guard', guard, allowed)
+    for key in guard:
+        if key not in EndStopGuard.optional:
+            raise InputError(source, f'end_stop_guard.{key}', guard[key], allowed)
+    if stroke_limits is None:
+        raise InputError(source, 'end_stop_guard', dict(guard),
+                         "needs the suspensions' stroke limits (make_law's stroke_limits)")
+    lower, upper = stroke_limits
+    try:
+        return EndStopGuard(inner, lower, upper, **guard)
+    except InputError as error:
+        field = error.field if error.field.startswith('stroke') else \
+            f'end_stop_guard.{error.field}'
+        raise InputError(source, field, error.value, error.allowed) from None
+
+
+def _limits(source, field, value, sign):
+    """Stroke limits on one side of equilibrium: one or per-suspension values of ``sign``
+    (``-1``: below 0, ``1``: above 0), infinite for no stop; NaN refused."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(source, field, value, 'must be a number or a 1-D array (m)') from None
+    if array.ndim > 1 or array.size == 0 or np.any(np.isnan(array)) \
+            or np.any(array * sign <= 0.0):
+        side = 'below' if sign < 0 else 'above'
+        raise InputError(source, field, value, f'must be {side} 0 (m, about equilibrium; '
+                         f'{"-" if sign < 0 else "+"}inf for no stop), one or one per '
+                         'suspension')
+    return array if array.ndim else float(array)
+
 
 def _same_sign(a, b):
     """Return ``a * b > 0`` from the signs (no underflow to 0, no overflow)."""

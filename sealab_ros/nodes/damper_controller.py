@@ -179,7 +179,8 @@ class DamperController(SealabNode):
         self.fallback = self._fallback(name, p['fallback_damping'])
         spec = law_spec(law, p['law_params'], model, source=f'node {name}: law_params')
         self.law = make_law(spec, c_min=model.sus_c_min, c_max=model.sus_c_max,
-                            source=f'node {name}: law {law}')
+                            source=f'node {name}: law {law}',
+                            stroke_limits=(model.sus_lower_limit, model.sus_upper_limit))
         off_cabin = off_cabin_suspensions(model)
         try:
             self.law.command(probe_state(model, cabin_signals=not off_cabin))
