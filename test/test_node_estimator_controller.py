@@ -902,6 +902,11 @@ def test_bad_parameters_exit_2_with_one_clear_line(tmp_path):
         ('damper_controller', {'scenario': 'default', 'law': 'sea_hook',
                                'law_params': '"{gain: 900.0, beta: 0.5}"'},
          ['sea_velocity', "source 'estimate' does not provide"]),
+        # The guard gets the vessel's stroke limits from the node (so only its own value is
+        # refused here, not a missing limit).
+        ('damper_controller', {'scenario': 'default', 'law': 'skyhook_on_off',
+                               'law_params': '"{end_stop_guard: {engage: 1.5}}"'},
+         ['end_stop_guard.engage = 1.5', 'must be a finite number >= 0 and < 1']),
         ('state_estimator', {'scenario': 'default', 'suspension': 'suspension_middle'},
          ["parameter suspension = 'suspension_middle'", 'suspension_left']),
         ('state_estimator', {'scenario': 'default', 'cabin_imu': 'pontoon_left_imu'},
