@@ -7,7 +7,8 @@ bench_control.py picks each law's gains, and the best passive setting, on one se
 scenario's own seed) and reports the cut on that same sea: an in-sample figure of one short
 record. Here the same search is run on that tuning seed, and then the tuned passive setting
 and every law at its tuned gains are run again on ``--seeds`` other realisations of the same
-sea state (seeds ``seed + 1 .. seed + M``: same spectrum, new phases), from the true state.
+sea state (seeds ``seed + 1 .. seed + M``, or from ``--first-seed``: same spectrum, new
+phases), from the true state.
 The comparison is paired (common random numbers: every setting sees the same M seas), so the
 per-seed cut ``1 - a_law / a_passive`` has a much smaller spread than either RMS; its mean is
 given with a Student-t 95 % interval over the M seeds (scipy.stats.t). The issue's goal, a cut
@@ -65,10 +66,11 @@ def passive_runs(model, t, u, ud, settings, since):
 GUARD = ' + end-stop guard'
 
 
-def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=False):
+def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=None):
     """On the tuning seed: (scenario, model, best passive c, {label: (figures, params, spec)},
-    passive figures), as bench_control's search finds them; with ``guard`` each law also
-    inside EndStopGuard at the same gains (label ``law + end-stop guard``)."""
+    passive figures), as bench_control's search finds them; with ``guard`` (an
+    ``end_stop_guard`` spec value) each law also inside EndStopGuard at the same gains (label
+    ``law + end-stop guard``)."""
     sc = case_scenario(scenario_name, duration, sea)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
@@ -81,8 +83,8 @@ def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=Fals
         f, params = bc.search(model, sc, law, settings[:1] if quick else settings, t, u, ud,
                               since, hits)
         laws[law] = (f, params, bc.spec_of(model, law, params))
-        if guard:
-            spec = {**laws[law][2], 'end_stop_guard': True}
+        if guard is not None:
+            spec = {**laws[law][2], 'end_stop_guard': guard}
             f, _ = cl.run_law(model, spec, 'truth', t, u, ud, sc.control_every, sc.internal_dt,
                               since=since, scenario=sc, seed=sc.seed)
             laws[law + GUARD] = (f, params, spec)
@@ -196,8 +198,13 @@ def plot(name, cuts, out):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=8, help='seas besides the tuning seed')
+    parser.add_argument('--first-seed', type=int, default=None,
+                        help='first of those seeds (default: the tuning seed + 1); a fresh '
+                        'range checks a choice made on another')
     parser.add_argument('--guard', action='store_true',
                         help='also each law inside the end-stop guard (EndStopGuard defaults)')
+    parser.add_argument('--guard-engage', type=float, default=None,
+                        help='with --guard: its engage fraction instead of the default')
     parser.add_argument('--estimate', action='store_true',
                         help="also run each case's best law from the state filter's estimate")
     parser.add_argument('--quick', action='store_true', help='first gain of each law only')
@@ -216,12 +223,19 @@ def main(argv=None):
             print(f'\n{name}: skipped (its {sc.sea["type"]} sea is the same for every seed)')
             continue
         print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
+        guard = None
+        if args.guard:
+            guard = True if args.guard_engage is None else {'engage': args.guard_engage}
         sc, model, best_c, laws, passive = tune(name, scenario_name, duration,
-                                                passive_settings, sea, args.quick, args.guard)
+                                                passive_settings, sea, args.quick, guard)
         hits = passive[best_c].end_stop_hits
         ok = {law: v for law, v in laws.items() if v[0].end_stop_hits <= hits} or laws
         best_law = min(ok, key=lambda law: ok[law][0].accel_rms)
-        seeds = [sc.seed + 1 + i for i in range(args.seeds)]
+        first = sc.seed + 1 if args.first_seed is None else args.first_seed
+        if first <= sc.seed < first + args.seeds:
+            parser.error(f'--first-seed {first}: the seeds must leave out the tuning seed '
+                         f'{sc.seed}')
+        seeds = [first + i for i in range(args.seeds)]
         rows = run_seeds(sc, model, best_c, laws, passive_settings, seeds,
                          best_law if args.estimate else None)
         cuts = summarise(name, best_c, laws, passive, rows, best_law if args.estimate
