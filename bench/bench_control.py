@@ -109,13 +109,31 @@ def search(model, sc, law, settings, t, u, ud, since, hits, report=None):
         tried.append((f, params))
         if report is not None:
             report(f, params)
-    allowed = [x for x in tried if x[0].end_stop_hits <= hits]
-    return min(allowed or tried, key=lambda x: x[0].accel_rms)
+    return lowest_within_hits(tried, hits)
+
+
+def lowest_within_hits(candidates, hits):
+    """The (figures, ...) of lowest RMS a_z among those with no more end-stop hits than
+    ``hits`` (the best passive setting's), or among all if none has."""
+    allowed = [x for x in candidates if x[0].end_stop_hits <= hits]
+    return min(allowed or candidates, key=lambda x: x[0].accel_rms)
+
+
+def case_scenario(scenario_name, duration, sea):
+    """A CASES entry's scenario: its duration, its sea changes."""
+    sc = load_scenario(scenario_name)
+    return dataclasses.replace(sc, duration=duration,
+                               **({'sea': {**sc.sea, **sea}} if sea else {}))
+
+
+def passive_runs(model, t, u, ud, settings, since):
+    """{c: figures} of constant-damping runs, one per setting (N s/m, every damper)."""
+    return {c: cl.run_passive(model, t, u, ud, damping=np.full(model.n_suspensions, c),
+                              since=since)[0] for c in settings}
 
 
 def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea, quick):
-    sc = load_scenario(scenario_name)
-    sc = dataclasses.replace(sc, duration=duration, **({'sea': {**sc.sea, **sea}} if sea else {}))
+    sc = case_scenario(scenario_name, duration, sea)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     since = sc.ramp_time + 2.0
@@ -125,10 +143,7 @@ def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea
     rigid = build_model(rigid_variant)
     _, ur, udr, _ = sea_record(sc, rigid)
     f_rigid, _ = cl.run_passive(rigid, t, ur, udr, since=since)
-    passive = {}
-    for c in passive_settings:
-        passive[c], _ = cl.run_passive(model, t, u, ud, damping=np.full(model.n_suspensions, c),
-                                       since=since)
+    passive = passive_runs(model, t, u, ud, passive_settings, since)
     soft, _ = cl.run_passive(model, t, u, ud, damping=model.sus_c_min.copy(), since=since)
     hard, _ = cl.run_passive(model, t, u, ud, damping=model.sus_c_max.copy(), since=since)
     best_c = min(passive, key=lambda c: passive[c].accel_rms)

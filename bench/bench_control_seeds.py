@@ -40,7 +40,7 @@ import bench_control as bc  # noqa: E402  (the tuning grid and search are bench_
 
 from sealab_ros.core import closed_loop as cl  # noqa: E402
 from sealab_ros.core.errors import InputError  # noqa: E402
-from sealab_ros.core.scenario import load_scenario, sea_record  # noqa: E402
+from sealab_ros.core.scenario import sea_record  # noqa: E402
 
 #: Sea types whose realisation does not depend on the seed.
 DETERMINISTIC_SEAS = ('regular', 'impact')
@@ -48,34 +48,18 @@ GOAL_CUT = 0.30
 CONFIDENCE = 0.95
 
 
-def case_scenario(scenario_name, duration, sea, seed=None):
-    sc = load_scenario(scenario_name)
-    changes = {'duration': duration}
-    if sea:
-        changes['sea'] = {**sc.sea, **sea}
-    if seed is not None:
-        changes['seed'] = seed
-    return dataclasses.replace(sc, **changes)
-
-
-def passive_runs(model, t, u, ud, settings, since):
-    return {c: cl.run_passive(model, t, u, ud, damping=np.full(model.n_suspensions, c),
-                              since=since)[0] for c in settings}
-
-
 GUARD = ' + end-stop guard'
 
 
-def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=None):
-    """On the tuning seed: (scenario, model, best passive c, {label: (figures, params, spec)},
-    passive figures), as bench_control's search finds them; with ``guard`` (an
+def tune(sc, passive_settings, quick, guard=None):
+    """On the tuning seed (``sc``'s): (model, best passive c, {label: (figures, params,
+    spec)}, passive figures), as bench_control's search finds them; with ``guard`` (an
     ``end_stop_guard`` spec value) each law also inside EndStopGuard at the same gains (label
     ``law + end-stop guard``)."""
-    sc = case_scenario(scenario_name, duration, sea)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     since = sc.ramp_time + 2.0
-    passive = passive_runs(model, t, u, ud, passive_settings, since)
+    passive = bc.passive_runs(model, t, u, ud, passive_settings, since)
     best_c = min(passive, key=lambda c: passive[c].accel_rms)
     hits = passive[best_c].end_stop_hits
     laws = {}
@@ -88,7 +72,7 @@ def tune(name, scenario_name, duration, passive_settings, sea, quick, guard=None
             f, _ = cl.run_law(model, spec, 'truth', t, u, ud, sc.control_every, sc.internal_dt,
                               since=since, scenario=sc, seed=sc.seed)
             laws[law + GUARD] = (f, params, spec)
-    return sc, model, best_c, laws, passive
+    return model, best_c, laws, passive
 
 
 def mean_interval(values):
@@ -110,7 +94,7 @@ def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=Non
         s = dataclasses.replace(sc, seed=seed)
         t, u, ud, _ = sea_record(s, model)
         since = s.ramp_time + 2.0
-        passive = passive_runs(model, t, u, ud, passive_settings, since)
+        passive = bc.passive_runs(model, t, u, ud, passive_settings, since)
         truth = {}
         for law, (_, _, spec) in laws.items():
             truth[law], _ = cl.run_law(model, spec, 'truth', t, u, ud, s.control_every,
@@ -218,24 +202,22 @@ def main(argv=None):
     for name, scenario_name, duration, _, passive_settings, sea in bc.CASES:
         if args.case and name not in args.case:
             continue
-        sc = case_scenario(scenario_name, duration, sea)
+        sc = bc.case_scenario(scenario_name, duration, sea)
         if sc.sea.get('type') in DETERMINISTIC_SEAS:
             print(f'\n{name}: skipped (its {sc.sea["type"]} sea is the same for every seed)')
             continue
-        print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
-        guard = None
-        if args.guard:
-            guard = True if args.guard_engage is None else {'engage': args.guard_engage}
-        sc, model, best_c, laws, passive = tune(name, scenario_name, duration,
-                                                passive_settings, sea, args.quick, guard)
-        hits = passive[best_c].end_stop_hits
-        ok = {law: v for law, v in laws.items() if v[0].end_stop_hits <= hits} or laws
-        best_law = min(ok, key=lambda law: ok[law][0].accel_rms)
         first = sc.seed + 1 if args.first_seed is None else args.first_seed
         if first <= sc.seed < first + args.seeds:
             parser.error(f'--first-seed {first}: the seeds must leave out the tuning seed '
                          f'{sc.seed}')
         seeds = [first + i for i in range(args.seeds)]
+        print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
+        guard = None
+        if args.guard:
+            guard = True if args.guard_engage is None else {'engage': args.guard_engage}
+        model, best_c, laws, passive = tune(sc, passive_settings, args.quick, guard)
+        best_law = bc.lowest_within_hits([(v[0], law) for law, v in laws.items()],
+                                         passive[best_c].end_stop_hits)[1]
         rows = run_seeds(sc, model, best_c, laws, passive_settings, seeds,
                          best_law if args.estimate else None)
         cuts = summarise(name, best_c, laws, passive, rows, best_law if args.estimate

@@ -583,19 +583,16 @@ class EndStopGuard(DamperLaw):
     def _command(self, state):
         c = self.law.command(state)
         s, s_dot = state.stroke, state.stroke_rate
-        upper = np.broadcast_to(self.stroke_upper, (state.n,))
-        lower = np.broadcast_to(self.stroke_lower, (state.n,))
+        # The stop the stroke moves towards (none at rest, or where that side has none).
+        stop = np.where(s_dot > 0.0, self.stroke_upper,
+                        np.where(s_dot < 0.0, self.stroke_lower, np.inf))
+        has_stop = np.isfinite(stop)
         with np.errstate(over='ignore', invalid='ignore'):
-            predicted = s + self.lookahead * s_dot
-            # (s_p / limit - e) / (1 - e): the share of the last (1 - e) of the way used.
-            w_up = np.where(np.isfinite(upper) & (s_dot > 0.0),
-                            (predicted / np.where(np.isfinite(upper), upper, 1.0)
-                             - self.engage) / (1.0 - self.engage), 0.0)
-            w_lo = np.where(np.isfinite(lower) & (s_dot < 0.0),
-                            (predicted / np.where(np.isfinite(lower), lower, -1.0)
-                             - self.engage) / (1.0 - self.engage), 0.0)
+            # (s_p / stop - e) / (1 - e): the share of the last (1 - e) of the way used.
+            share = (s + self.lookahead * s_dot) / np.where(has_stop, stop, 1.0)
+            w = np.where(has_stop, (share - self.engage) / (1.0 - self.engage), 0.0)
             # An overflowing prediction (s_dot near 1e308) is as far past the stop as it gets.
-            w = np.clip(np.nan_to_num(np.maximum(w_up, w_lo), nan=1.0, posinf=1.0), 0.0, 1.0)
+            w = np.clip(np.nan_to_num(w, nan=1.0, posinf=1.0), 0.0, 1.0)
             return c + w * (np.broadcast_to(self.c_max, (state.n,)) - c)
 
     def __repr__(self):
