@@ -1,7 +1,8 @@
 """Do the damper-law comparison's winners hold on seas they were not tuned on? (a bench)
 
-    PYTHONPATH=. python bench/bench_control_seeds.py [--seeds 8] [--guard] [--estimate]
-                                                    [--quick] [--case NAME] [--out DIR]
+    PYTHONPATH=. python bench/bench_control_seeds.py [--seeds 8] [--first-seed N]
+        [--tune-seeds K] [--guard [--guard-engage E] | --tune-guard] [--estimate] [--quick]
+        [--case NAME] [--out DIR]
 
 bench_control.py picks each law's gains, and the best passive setting, on one seeded sea (the
 scenario's own seed) and reports the cut on that same sea: an in-sample figure of one short
@@ -24,6 +25,14 @@ end-stop hits there than the passive setting) from the state filter the state_es
 runs, on the same M seeds (its IMU draws follow the seed). Only the random seas are run: a
 regular sea or the 0.8 Hz impact input is the same sea for every seed. ``--out``: a PNG per
 case of the per-seed cuts.
+
+``--tune-seeds K`` tunes on K seeds (the scenario's and the K - 1 after it) instead of one:
+each setting's RMS pooled over them (root of the mean square), its end-stop hits summed, and
+the hits rule on the sums, so that the choice does not rest on where one record's slams fell.
+``--tune-guard`` adds each law inside the end-stop guard with the guard tuned too: every gain
+setting of the law times every guard in GUARDS (the ramp at four engage fractions, the arrest
+rule at three effective masses). The law marked "the pick" is the lowest on the tuning seeds
+among all those within the hits rule: the protocol's answer, to be read on the other seeds.
 """
 import argparse
 import dataclasses
@@ -49,30 +58,88 @@ CONFIDENCE = 0.95
 
 
 GUARD = ' + end-stop guard'
+#: The end-stop guards --tune-guard searches (with each law's gain settings): the ramp at
+#: these engage fractions, and the arrest rule at these effective masses (kg).
+GUARD_ENGAGES = (0.8, 0.9, 0.95, 0.98)
+GUARD_ARREST_MASSES = (10.0, 30.0, 100.0)
+GUARDS = ([{'engage': e} for e in GUARD_ENGAGES]
+          + [{'arrest_mass': m} for m in GUARD_ARREST_MASSES])
 
 
-def tune(sc, passive_settings, quick, guard=None):
-    """On the tuning seed (``sc``'s): (model, best passive c, {label: (figures, params,
-    spec)}, passive figures), as bench_control's search finds them; with ``guard`` (an
-    ``end_stop_guard`` spec value) each law also inside EndStopGuard at the same gains (label
-    ``law + end-stop guard``)."""
+def pooled(figs):
+    """One Figures for runs of equal length on several seas: RMS pooled over all of them
+    (root of the mean square), end-stop hits summed, the largest stroke, means of the rest."""
+    def rms(name):
+        return float(np.sqrt(np.mean([getattr(f, name) ** 2 for f in figs])))
+    return cl.Figures(
+        accel_rms=rms('accel_rms'), roll_rms=rms('roll_rms'), pitch_rms=rms('pitch_rms'),
+        stroke_max=max(f.stroke_max for f in figs), stroke_rms=rms('stroke_rms'),
+        end_stop_hits=sum(f.end_stop_hits for f in figs),
+        damping_mean=float(np.mean([f.damping_mean for f in figs])),
+        at_max=float(np.mean([f.at_max for f in figs])),
+        heave_rate_error=rms('heave_rate_error'))
+
+
+def tuning_seas(sc, model, seeds):
+    """[(scenario at that seed, t, u, ud)] of the tuning seeds."""
+    seas = []
+    for seed in seeds:
+        s = dataclasses.replace(sc, seed=seed)
+        t, u, ud, _ = sea_record(s, model)
+        seas.append((s, t, u, ud))
+    return seas
+
+
+def run_on(model, spec, seas):
+    """Pooled figures of one law spec from the true state over the tuning seas."""
+    return pooled([cl.run_law(model, spec, 'truth', t, u, ud, s.control_every, s.internal_dt,
+                              since=s.ramp_time + 2.0, scenario=s, seed=s.seed)[0]
+                   for s, t, u, ud in seas])
+
+
+def tune(sc, passive_settings, quick, guard=None, tune_seeds=1, guards=None):
+    """On the tuning seeds (``sc``'s seed and the ``tune_seeds - 1`` after it): (model, best
+    passive c, {label: (figures, params, spec)}, passive figures), each law's gains as
+    bench_control's search finds them (lowest pooled RMS a_z among the settings with no more
+    end-stop hits, summed over the tuning seeds, than the best passive setting). With ``guard``
+    (an ``end_stop_guard`` spec value) each law also inside EndStopGuard at the same gains;
+    with ``guards`` (such values) the guarded law is searched instead over its gain settings
+    times these guards (label ``law + end-stop guard`` either way)."""
     model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    since = sc.ramp_time + 2.0
-    passive = bc.passive_runs(model, t, u, ud, passive_settings, since)
+    seas = tuning_seas(sc, model, range(sc.seed, sc.seed + tune_seeds))
+    passive = {c: pooled(runs) for c, runs in zip(passive_settings, zip(*[
+        bc.passive_runs(model, t, u, ud, passive_settings, s.ramp_time + 2.0).values()
+        for s, t, u, ud in seas]))}
     best_c = min(passive, key=lambda c: passive[c].accel_rms)
     hits = passive[best_c].end_stop_hits
     laws = {}
     for law, settings in bc.grid(model).items():
-        f, params = bc.search(model, sc, law, settings[:1] if quick else settings, t, u, ud,
-                              since, hits)
+        settings = settings[:1] if quick else settings
+        tried = [(run_on(model, bc.spec_of(model, law, params), seas), params)
+                 for params in settings]
+        f, params = bc.lowest_within_hits(tried, hits)
         laws[law] = (f, params, bc.spec_of(model, law, params))
-        if guard is not None:
+        if guards:
+            tried = []
+            for gains in settings:
+                for value in guards:
+                    spec = {**bc.spec_of(model, law, gains), 'end_stop_guard': value}
+                    tried.append((run_on(model, spec, seas), {**gains, **value}, spec))
+            laws[law + GUARD] = bc.lowest_within_hits(tried, hits)
+        elif guard is not None:
             spec = {**laws[law][2], 'end_stop_guard': guard}
-            f, _ = cl.run_law(model, spec, 'truth', t, u, ud, sc.control_every, sc.internal_dt,
-                              since=since, scenario=sc, seed=sc.seed)
-            laws[law + GUARD] = (f, params, spec)
+            laws[law + GUARD] = (run_on(model, spec, seas), params, spec)
+        print(f'  tuned {law}: {bc.label(params)} {f.accel_rms:.3f} m/s^2 ({f.end_stop_hits} '
+              f'hits; passive {hits})' + (f'; guarded {bc.label(laws[law + GUARD][1])} '
+                                          f'{laws[law + GUARD][0].accel_rms:.3f} '
+                                          f'({laws[law + GUARD][0].end_stop_hits} hits)'
+                                          if law + GUARD in laws else ''), flush=True)
     return model, best_c, laws, passive
+
+
+def seed_range(seeds):
+    """' 3' or 's 3-5' (after 'seed') for a range of seeds."""
+    return f' {seeds.start}' if len(seeds) == 1 else f's {seeds.start}-{seeds.stop - 1}'
 
 
 def mean_interval(values):
@@ -116,13 +183,14 @@ def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=Non
     return rows
 
 
-def summarise(name, best_c, laws, tuning_passive, rows, estimate_law):
-    """Print the table; return {law: per-seed cuts} for the plot."""
+def summarise(name, best_c, laws, tuning_passive, rows, estimate_law, pick=None):
+    """Print the table (``pick``, the law chosen on the tuning seeds, marked); return {law:
+    per-seed cuts} for the plot."""
     base_tuning = tuning_passive[best_c]
     cuts = {}
-    print(f'\n### {name}: {len(rows)} seeds besides the tuning seed; passive {best_c:g} N s/m '
-          f'(best on the tuning seed); cut = 1 - RMS a_z(law) / RMS a_z(passive), per seed\n')
-    print('| law | gains | tuning seed cut | mean cut (95 % interval) | min / max | seeds at '
+    print(f'\n### {name}: {len(rows)} seeds besides the tuning seeds; passive {best_c:g} N s/m '
+          f'(best on the tuning seeds); cut = 1 - RMS a_z(law) / RMS a_z(passive), per seed\n')
+    print('| law | gains | tuning seeds cut | mean cut (95 % interval) | min / max | seeds at '
           '>= 30 % | seeds with more hits than passive | hits law / passive | mean cut vs '
           'hindsight-best passive |')
     print('|---|---|---|---|---|---|---|---|---|')
@@ -147,7 +215,8 @@ def summarise(name, best_c, laws, tuning_passive, rows, estimate_law):
 
     for law, (f_tuned, params, _) in laws.items():
         in_sample = 1.0 - f_tuned.accel_rms / base_tuning.accel_rms
-        cuts[law] = line(law, bc.label(params), in_sample, [r[2][law] for r in rows])
+        cuts[law] = line(f'**{law}** (the pick)' if law == pick else law, bc.label(params),
+                         in_sample, [r[2][law] for r in rows])
     if estimate_law is not None and all(r[3] is not None for r in rows):
         cuts[f'{estimate_law} (estimate)'] = line(
             f'{estimate_law}, from the estimate', bc.label(laws[estimate_law][1]), math.nan,
@@ -181,14 +250,21 @@ def plot(name, cuts, out):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seeds', type=int, default=8, help='seas besides the tuning seed')
+    parser.add_argument('--seeds', type=int, default=8, help='seas besides the tuning seeds')
     parser.add_argument('--first-seed', type=int, default=None,
-                        help='first of those seeds (default: the tuning seed + 1); a fresh '
-                        'range checks a choice made on another')
+                        help='first of those seeds (default: the one after the tuning '
+                        'seeds); a fresh range checks a choice made on another')
     parser.add_argument('--guard', action='store_true',
                         help='also each law inside the end-stop guard (EndStopGuard defaults)')
     parser.add_argument('--guard-engage', type=float, default=None,
                         help='with --guard: its engage fraction instead of the default')
+    parser.add_argument('--tune-guard', action='store_true',
+                        help='each law inside the end-stop guard as well, its gains and the '
+                        f'guard (engage {", ".join(map(str, GUARD_ENGAGES))}; arrest mass '
+                        f'{", ".join(map(str, GUARD_ARREST_MASSES))} kg) tuned together')
+    parser.add_argument('--tune-seeds', type=int, default=1,
+                        help='tune on this many seeds (the scenario\'s and those after it), '
+                        'pooled: RMS over all, end-stop hits summed')
     parser.add_argument('--estimate', action='store_true',
                         help="also run each case's best law from the state filter's estimate")
     parser.add_argument('--quick', action='store_true', help='first gain of each law only')
@@ -198,6 +274,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.seeds < 2:
         parser.error(f'--seeds {args.seeds}: must be at least 2 (an interval needs two)')
+    if args.tune_seeds < 1:
+        parser.error(f'--tune-seeds {args.tune_seeds}: must be at least 1')
+    if args.tune_guard and args.guard_engage is not None:
+        parser.error('--guard-engage: not with --tune-guard, which tunes the guard')
     start = time.perf_counter()
     for name, scenario_name, duration, _, passive_settings, sea in bc.CASES:
         if args.case and name not in args.case:
@@ -206,22 +286,27 @@ def main(argv=None):
         if sc.sea.get('type') in DETERMINISTIC_SEAS:
             print(f'\n{name}: skipped (its {sc.sea["type"]} sea is the same for every seed)')
             continue
-        first = sc.seed + 1 if args.first_seed is None else args.first_seed
-        if first <= sc.seed < first + args.seeds:
-            parser.error(f'--first-seed {first}: the seeds must leave out the tuning seed '
-                         f'{sc.seed}')
-        seeds = [first + i for i in range(args.seeds)]
-        print(f'\n{name}: tuning on seed {sc.seed} ...', flush=True)
+        tuning = range(sc.seed, sc.seed + args.tune_seeds)
+        first = tuning.stop if args.first_seed is None else args.first_seed
+        seeds = range(first, first + args.seeds)
+        if set(seeds) & set(tuning):
+            parser.error(f'--first-seed {first}: the seeds {seeds.start}-{seeds.stop - 1} '
+                         f'must leave out the tuning seed{seed_range(tuning)}')
+        print(f'\n{name}: tuning on seed{seed_range(tuning)} ...', flush=True)
         guard = None
         if args.guard:
             guard = True if args.guard_engage is None else {'engage': args.guard_engage}
-        model, best_c, laws, passive = tune(sc, passive_settings, args.quick, guard)
+        model, best_c, laws, passive = tune(sc, passive_settings, args.quick, guard,
+                                            args.tune_seeds,
+                                            GUARDS if args.tune_guard else None)
         best_law = bc.lowest_within_hits([(v[0], law) for law, v in laws.items()],
                                          passive[best_c].end_stop_hits)[1]
+        print(f'  the pick (lowest on the tuning seeds within the hits rule): {best_law}, '
+              f'{bc.label(laws[best_law][1])}', flush=True)
         rows = run_seeds(sc, model, best_c, laws, passive_settings, seeds,
                          best_law if args.estimate else None)
         cuts = summarise(name, best_c, laws, passive, rows, best_law if args.estimate
-                         else None)
+                         else None, pick=best_law)
         if args.out:
             os.makedirs(args.out, exist_ok=True)
             print(f'\nwrote {plot(name, cuts, args.out)}')

@@ -97,26 +97,27 @@ def test_the_closed_loop_runs_the_estimators_filter_and_refuses_unestimated_sign
 
 def test_end_stop_guard_keeps_the_skids_off_their_stops():
     """sealab_cruise (10 kn), seed 4, 12 s: on-off skyhook from the true state drives a skid
-    into its 0.3 m stop (2 hits); inside the end-stop guard (its defaults) the stroke stays
-    short of it and the run has none, while the law is left alone where no stop is near (the
-    Fridsma cabin has none: the same run, guarded or not)."""
+    into its 0.3 m stop (2 hits); inside the end-stop guard (its defaults, and its arrest rule
+    at 30 kg) the stroke stays short of it and the run has none, while the law is left alone
+    where no stop is near (the Fridsma cabin has none: the same run, guarded or not)."""
     sc = dataclasses.replace(load_scenario('sealab_cruise'), duration=12.0, seed=4)
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     since = sc.ramp_time + 2.0
     runs = {}
-    for guard in (False, True):
-        runs[guard], result = cl.run_law(
+    guards = {'none': False, 'guarded': True, 'arrest 30 kg': {'arrest_mass': 30.0}}
+    for name, guard in guards.items():
+        runs[name], result = cl.run_law(
             model, {'law': 'skyhook_on_off', 'end_stop_guard': guard}, 'truth', t, u, ud,
             sc.control_every, sc.internal_dt, since=since, scenario=sc, seed=sc.seed)
         assert np.all(dissipated_power(result.damping, result.stroke_rate) <= 0.0)
     limit = float(np.min(model.sus_upper_limit))
-    print(f'\nskyhook on-off, sealab 10 kn seed 4: {runs[False].end_stop_hits} hits, stroke '
-          f'{runs[False].stroke_max * 1e3:.0f} mm, {runs[False].accel_rms:.3f} m/s^2; guarded '
-          f'{runs[True].end_stop_hits} hits, {runs[True].stroke_max * 1e3:.0f} mm, '
-          f'{runs[True].accel_rms:.3f} m/s^2')
-    assert runs[False].end_stop_hits > 0 and runs[False].stroke_max > limit
-    assert runs[True].end_stop_hits == 0 and runs[True].stroke_max < limit
+    print('\nskyhook on-off, sealab 10 kn seed 4: ' + '; '.join(
+        f'{name} {f.end_stop_hits} hits, stroke {f.stroke_max * 1e3:.0f} mm, '
+        f'{f.accel_rms:.3f} m/s^2' for name, f in runs.items()))
+    assert runs['none'].end_stop_hits > 0 and runs['none'].stroke_max > limit
+    for name in ('guarded', 'arrest 30 kg'):
+        assert runs[name].end_stop_hits == 0 and runs[name].stroke_max < limit, name
 
     sc = dataclasses.replace(load_scenario('fridsma_regular_head'), duration=6.0)
     model = sc.model()

@@ -432,6 +432,45 @@ def test_end_stop_guard_hand_computed():
     np.testing.assert_allclose(law.command(s), [C_MIN + 0.5 * (C_MAX - C_MIN)] * 2)
 
 
+def test_end_stop_arrest_hand_computed():
+    """The arrest rule, limits -0.1 / +0.2 m, mass 50 kg, look-ahead 0.1 s, around on-off
+    skyhook held at c_min: the least damping m |s_dot| / d that stops the stroke in the room
+    d left beyond the predicted stroke, clipped to c_max, c_max with no room left."""
+    law = EndStopGuard(SkyhookOnOff(C_MIN, C_MAX), -0.1, 0.2, arrest_mass=50.0, lookahead=0.1)
+    cases = [  # (stroke, stroke rate, expected c)
+        (0.0, 0.5, max(C_MIN, 50.0 * 0.5 / 0.15)),   # room 0.2 - 0.05: 167 N s/m
+        (0.1, 0.5, min(C_MAX, 50.0 * 0.5 / 0.05)),   # room 0.05: 500 N s/m
+        (0.1, 0.02, C_MIN),                           # slow: 50 * 0.02 / 0.098 = 10 < c_min
+        (0.16, 0.5, C_MAX),                           # s_p 0.21 past the stop: no room
+        (0.25, 0.1, C_MAX),                           # already past it, still moving out
+        (0.19, -0.5, 50.0 * 0.5 / 0.24),              # away from one, 0.24 from the other
+        (0.05, -0.05, C_MIN),                         # slow towards the lower: 17 < c_min
+        (-0.05, -0.2, min(C_MAX, 50.0 * 0.2 / 0.03)),  # room 0.1 - 0.07: 333 N s/m
+        (0.0, 0.0, C_MIN),                            # at rest
+    ]
+    s = DamperState(stroke=[c[0] for c in cases], stroke_rate=[c[1] for c in cases],
+                    sprung_velocity=[-0.1 if c[1] > 0 else 0.1 for c in cases])
+    np.testing.assert_allclose(law.command(s), [c[2] for c in cases], rtol=1e-12)
+    # On a free 50 kg mass from 1 m/s, 0.2 m from the stop (the law alone at c_min would take
+    # m v / c_min = 1 m to stop it), the rule, read each 1 ms, stops it just short of the stop.
+    law = EndStopGuard(Passive(C_MIN, c_min=C_MIN, c_max=C_MAX), -0.1, 0.2, arrest_mass=50.0,
+                       lookahead=0.0)
+    x, v, dt = 0.0, 1.0, 1e-3
+    for _ in range(5000):
+        c = float(law.command(DamperState(stroke=[x], stroke_rate=[v], sprung_velocity=[0.0]))[0])
+        v_next = v * math.exp(-c / 50.0 * dt)          # exact over the step at constant c
+        x += 50.0 / c * (v - v_next)
+        v = v_next
+    assert 0.195 < x < 0.2 and v < 1e-3
+    # A wrapped command above the need is left alone; no stop on a side: the law's own.
+    hard = EndStopGuard(Passive(C_MAX, c_min=C_MIN, c_max=C_MAX), -0.1, [0.2, math.inf],
+                        arrest_mass=1.0)
+    np.testing.assert_allclose(hard.command(DamperState(stroke=[0.0, 5.0],
+                                                        stroke_rate=[0.1, 1.0],
+                                                        sprung_velocity=[0.0, 0.0])),
+                               [C_MAX, C_MAX])
+
+
 def test_end_stop_guard_from_a_spec_and_its_refusals():
     limits = (-0.1, 0.2)
     spec = {'law': 'skyhook_continuous', 'c_sky': 900.0,
@@ -439,7 +478,10 @@ def test_end_stop_guard_from_a_spec_and_its_refusals():
     law = make_law(spec, C_MIN, C_MAX, stroke_limits=limits)
     assert isinstance(law, EndStopGuard) and isinstance(law.law, SkyhookContinuous)
     assert (law.engage, law.lookahead) == (0.5, 0.1)
-    assert law.law.c_sky == 900.0
+    assert law.law.c_sky == 900.0 and law.arrest_mass is None
+    arrest = make_law({'law': 'skyhook_on_off', 'end_stop_guard': {'arrest_mass': 80.0}},
+                      C_MIN, C_MAX, stroke_limits=limits)
+    assert (arrest.arrest_mass, arrest.lookahead) == (80.0, dl.END_STOP_LOOKAHEAD)
     default = make_law({'law': 'skyhook_on_off', 'end_stop_guard': True}, C_MIN, C_MAX,
                        stroke_limits=limits)
     assert (default.engage, default.lookahead) == (dl.END_STOP_ENGAGE, dl.END_STOP_LOOKAHEAD)
@@ -454,6 +496,10 @@ def test_end_stop_guard_from_a_spec_and_its_refusals():
         ({'end_stop_guard': True}, (0.1, 0.2), 'stroke_lower'),         # a stop above 0
         ({'end_stop_guard': True}, (-0.1, [0.2, math.nan]), 'stroke_upper'),
         ({'end_stop_guard': True, 'c_sky': 1.0}, limits, 'c_sky'),     # the inner law's own
+        ({'end_stop_guard': {'arrest_mass': 0.0}}, limits, 'end_stop_guard.arrest_mass'),
+        ({'end_stop_guard': {'arrest_mass': math.nan}}, limits, 'end_stop_guard.arrest_mass'),
+        ({'end_stop_guard': {'arrest_mass': 50.0, 'engage': 0.5}}, limits,
+         'end_stop_guard.engage'),                                    # two rules at once
     ]
     for extra, stroke_limits, field in refusals:
         with pytest.raises(InputError) as info:
@@ -488,6 +534,9 @@ def every_law(c_min=C_MIN, c_max=C_MAX):
         ({'law': 'sea_hook', 'gain': 2000.0, 'end_stop_guard': {'engage': 0.0, 'lookahead': 1e3}},
          (-math.inf, 0.3)),
         ({'law': 'passive', 'c': 300.0, 'end_stop_guard': {'lookahead': 0.0}}, (-0.3, math.inf)),
+        ({'law': 'skyhook_on_off', 'end_stop_guard': {'arrest_mass': 80.0}}, (-0.1, 0.2)),
+        ({'law': 'add', 'end_stop_guard': {'arrest_mass': 1e-300, 'lookahead': 1e3}},
+         (-0.3, math.inf)),
     ]
     return ([make_law(spec, c_min, c_max) for spec in specs]
             + [make_law(spec, c_min, c_max, stroke_limits=limits) for spec, limits in guarded])

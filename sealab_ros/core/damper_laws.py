@@ -19,7 +19,8 @@ Laws: :class:`Passive`, :class:`SkyhookOnOff`, :class:`SkyhookContinuous`,
 :class:`GroundhookOnOff`, :class:`GroundhookContinuous`, :class:`HybridSkyGround`,
 :class:`ADD`, :class:`MixedSkyhookADD`, :class:`ClippedOptimal`, :class:`SeaHook`. Any of them
 can be wrapped in :class:`EndStopGuard` (spec key ``end_stop_guard``), which makes the damper
-hard as a stroke runs into its end stop.
+hard as a stroke runs into its end stop (or, with ``arrest_mass``, just hard enough to stop it
+there).
 
 Numerics: every sign test is made on signs, never on products (no underflow to 0, no overflow
 to inf), ratios divide by ``max(|s_dot|, eps)`` and are >= 0 (at worst +inf) before the final
@@ -559,22 +560,41 @@ class EndStopGuard(DamperLaw):
     companion of skyhook in semi-active seat suspensions (e.g. McManus, St. Clair, Boileau,
     Boutin and Rakheja, J. Sound Vib. 253 (2002) 313-327).
 
+    With ``arrest_mass`` (m, kg) the rule is instead the least damping that stops the stroke
+    in the room left: a mass m moving at v against a viscous force c v alone stops within
+    ``m v / c`` (work-energy: ``m dv/dx = -c``), so, with ``d = (s_stop - s_p) sign(s_dot)``
+    the room beyond the predicted stroke::
+
+        c = max(c_law, min(m |s_dot| / d, c_max))    moving towards a stop, d > 0
+        c = c_max                                     moving towards it, d <= 0
+
+    Held along the way it stops the mass at the stop exactly, and asks for no more than that:
+    a damper at c_max on a fast stroke can pass the body more force than the stop would (a
+    stiff stop on a light skid). m is the stroke's effective mass: the reduced mass of the two
+    bodies for a free skid, more when the water holds the lower body (the spring and the sea's
+    force are left out, so m also buys margin). ``engage`` is not used by this rule.
+
     ``stroke_lower`` < 0 < ``stroke_upper`` are the stroke limits about equilibrium (m; one or
     one per suspension, +-inf for none), as a vessel file's ``stroke_limits``; the bounds are
     the wrapped law's.
     """
 
     name = 'end_stop_guard'
-    optional = ('engage', 'lookahead')
+    optional = ('engage', 'lookahead', 'arrest_mass')
 
-    def __init__(self, law, stroke_lower, stroke_upper, engage=END_STOP_ENGAGE,
-                 lookahead=END_STOP_LOOKAHEAD):
+    def __init__(self, law, stroke_lower, stroke_upper, engage=None,
+                 lookahead=END_STOP_LOOKAHEAD, arrest_mass=None):
         src = 'EndStopGuard'
         if not isinstance(law, DamperLaw):
             raise InputError(src, 'law', type(law).__name__, 'must be a DamperLaw')
         self.law = law
-        self.engage = require_range(src, 'engage', engage, low=0.0, high=1.0,
-                                    high_inclusive=False)
+        if arrest_mass is not None and engage is not None:
+            raise InputError(src, 'engage', engage, 'not with arrest_mass (the arrest rule '
+                             'has no engage fraction): give one of the two')
+        self.arrest_mass = None if arrest_mass is None else require_range(
+            src, 'arrest_mass', arrest_mass, low=0.0, low_inclusive=False, unit='kg')
+        self.engage = require_range(src, 'engage', END_STOP_ENGAGE if engage is None
+                                    else engage, low=0.0, high=1.0, high_inclusive=False)
         self.lookahead = require_range(src, 'lookahead', lookahead, low=0.0, unit='s')
         self.stroke_lower = _limits(src, 'stroke_lower', stroke_lower, -1.0)
         self.stroke_upper = _limits(src, 'stroke_upper', stroke_upper, 1.0)
@@ -587,16 +607,26 @@ class EndStopGuard(DamperLaw):
         stop = np.where(s_dot > 0.0, self.stroke_upper,
                         np.where(s_dot < 0.0, self.stroke_lower, np.inf))
         has_stop = np.isfinite(stop)
-        with np.errstate(over='ignore', invalid='ignore'):
+        c_max = np.broadcast_to(self.c_max, (state.n,))
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            predicted = s + self.lookahead * s_dot
+            if self.arrest_mass is not None:
+                room = (np.where(has_stop, stop, 0.0) - predicted) * np.sign(s_dot)
+                need = np.where(room > 0.0, self.arrest_mass * np.abs(s_dot) / room, np.inf)
+                # An overflowing room or rate (s_dot near 1e308) needs all the damper has.
+                need = np.nan_to_num(need, nan=np.inf)
+                return np.where(has_stop, np.maximum(c, np.minimum(need, c_max)), c)
             # (s_p / stop - e) / (1 - e): the share of the last (1 - e) of the way used.
-            share = (s + self.lookahead * s_dot) / np.where(has_stop, stop, 1.0)
+            share = predicted / np.where(has_stop, stop, 1.0)
             w = np.where(has_stop, (share - self.engage) / (1.0 - self.engage), 0.0)
             # An overflowing prediction (s_dot near 1e308) is as far past the stop as it gets.
             w = np.clip(np.nan_to_num(w, nan=1.0, posinf=1.0), 0.0, 1.0)
-            return c + w * (np.broadcast_to(self.c_max, (state.n,)) - c)
+            return c + w * (c_max - c)
 
     def __repr__(self):
-        return (f'EndStopGuard({self.law!r}, engage={self.engage!r}, '
+        rule = (f'engage={self.engage!r}' if self.arrest_mass is None
+                else f'arrest_mass={self.arrest_mass!r}')
+        return (f'EndStopGuard({self.law!r}, {rule}, '
                 f'lookahead={self.lookahead!r}, stroke_lower={self.stroke_lower!r}, '
                 f'stroke_upper={self.stroke_upper!r})')
 
@@ -687,7 +717,8 @@ def make_law(spec, c_min, c_max, source='damper law', stroke_limits=None):
 
     ``spec['law']`` is one of :data:`LAWS`; the other keys are the law's constructor parameters
     (its ``required`` and ``optional``); ``c_min``/``c_max`` come from the damper and are not
-    spec keys. ``end_stop_guard`` (a mapping of EndStopGuard's ``engage`` / ``lookahead``, or
+    spec keys. ``end_stop_guard`` (a mapping of EndStopGuard's ``engage`` or ``arrest_mass``,
+    and ``lookahead``, or
     true for its defaults; false or absent: none) wraps the law in :class:`EndStopGuard`, with
     ``stroke_limits`` = (lower, upper) from the vessel (``VesselModel.sus_lower_limit`` /
     ``sus_upper_limit``). An unknown law, an unknown or missing key and an out-of-range value
@@ -726,8 +757,8 @@ def make_law(spec, c_min, c_max, source='damper law', stroke_limits=None):
 
 def _guarded(inner, guard, stroke_limits, source):
     """EndStopGuard of ``inner`` from a spec's ``end_stop_guard`` value (see make_law)."""
-    allowed = ("must be true (the defaults) or a mapping of 'engage' (0 <= e < 1) and "
-               "'lookahead' (s >= 0)")
+    allowed = ("must be true (the defaults) or a mapping of 'engage' (0 <= e < 1) or "
+               "'arrest_mass' (kg > 0), and 'lookahead' (s >= 0)")
     if guard is True:
         guard = {}
     if not isinstance(guard, Mapping):
