@@ -192,14 +192,14 @@ def summarise(name, best_c, laws, tuning_passive, rows, estimate_law, pick=None)
           f'(best on the tuning seeds); cut = 1 - RMS a_z(law) / RMS a_z(passive), per seed\n')
     print('| law | gains | tuning seeds cut | mean cut (95 % interval) | min / max | seeds at '
           '>= 30 % | seeds with more hits than passive | hits law / passive | mean cut vs '
-          'hindsight-best passive |')
+          'hindsight-best passive, hits law / it |')
     print('|---|---|---|---|---|---|---|---|---|')
 
     def line(label, gains, in_sample, figs):
         base = [r[1][best_c] for r in rows]
         cut = np.array([1.0 - f.accel_rms / b.accel_rms for f, b in zip(figs, base)])
-        hindsight = np.array([1.0 - f.accel_rms / min(p.accel_rms for p in r[1].values())
-                              for f, r in zip(figs, rows)])
+        best = [min(r[1].values(), key=lambda p: p.accel_rms) for r in rows]
+        hindsight = np.array([1.0 - f.accel_rms / p.accel_rms for f, p in zip(figs, best)])
         more_hits = sum(f.end_stop_hits > b.end_stop_hits for f, b in zip(figs, base))
         goal = sum((c >= GOAL_CUT) and (f.end_stop_hits <= b.end_stop_hits)
                    for c, f, b in zip(cut, figs, base))
@@ -210,7 +210,9 @@ def summarise(name, best_c, laws, tuning_passive, rows, estimate_law, pick=None)
               f'(+- {100 * half:.1f}) | {100 * cut.min():+.1f} / {100 * cut.max():+.1f} % | '
               f'{goal} of {len(rows)} | {more_hits} | '
               f'{sum(f.end_stop_hits for f in figs)} / {sum(b.end_stop_hits for b in base)} | '
-              f'{100 * hmean:+.1f} % (+- {100 * hhalf:.1f}) |', flush=True)
+              f'{100 * hmean:+.1f} % (+- {100 * hhalf:.1f}), hits '
+              f'{sum(f.end_stop_hits for f in figs)} / {sum(p.end_stop_hits for p in best)} |',
+              flush=True)
         return cut
 
     for law, (f_tuned, params, _) in laws.items():
