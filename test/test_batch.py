@@ -194,8 +194,19 @@ def test_optimise_stiffness_against_rms_acceleration_within_stroke():
     assert result.value < np.mean([r['rms_vertical_accel_g'] for r in base])
 
 
-def test_controller_gain_sweep_runs_closed_loop_like_closed_loop_module():
+def closed_loop_alone(sweep, scenario):
+    """The flattened summary of a sweep point's closed-loop run made by closed_loop alone."""
     from sealab_ros.core.closed_loop import run_law
+    model = scenario.model()
+    seeded = dataclasses.replace(scenario, seed=sweep.seed)
+    t, u, ud, _ = scenario_mod.sea_record(seeded, model)
+    _, result = run_law(model, scenario.control, 'truth', t, u, ud, scenario.control_every,
+                        scenario.internal_dt, scenario=seeded, seed=sweep.seed,
+                        output_every=scenario.output_every)
+    return batch.flatten_summary(run_summary.summarise(result, scenario))
+
+
+def test_controller_gain_sweep_runs_closed_loop_like_closed_loop_module():
     sweep = batch.parse_sweep({**SHORT, 'duration': 4.995, 'ramp_time': 1.0,
                                'control': {'law': 'skyhook_continuous', 'c_sky': 500.0},
                                'parameters': {'control.c_sky': [200.0, 2000.0]}},
@@ -205,14 +216,35 @@ def test_controller_gain_sweep_runs_closed_loop_like_closed_loop_module():
     assert frame['rms_vertical_accel_g'].iloc[0] != frame['rms_vertical_accel_g'].iloc[1]
     scenario = batch.point_scenario(sweep, {'control.c_sky': 2000.0})
     assert scenario.control == {'law': 'skyhook_continuous', 'c_sky': 2000.0}
-    model = scenario.model()
-    seeded = dataclasses.replace(scenario, seed=sweep.seed)
-    t, u, ud, _ = scenario_mod.sea_record(seeded, model)
-    _, result = run_law(model, scenario.control, 'truth', t, u, ud, scenario.control_every,
-                        scenario.internal_dt, scenario=seeded, seed=sweep.seed,
-                        output_every=scenario.output_every)
-    expected = batch.flatten_summary(run_summary.summarise(result, scenario))
+    expected = closed_loop_alone(sweep, scenario)
     assert frame['rms_vertical_accel_g'].iloc[1] == expected['rms_vertical_accel_g']
+
+
+def test_end_stop_guard_sweep_runs_the_guarded_law():
+    """A control.end_stop_guard.<field> axis turns the guard on around the scenario's law at
+    every point: engage 0 acts from the first millimetre of stroke (the rescue strokes are
+    short of their 0.15 m stops), 0.9 not at all, and the swept point equals the guarded law
+    run by itself; on a passive run (open loop, no guard to act) the axis is refused."""
+    control = {'law': 'skyhook_continuous', 'c_sky': 500.0}
+    sweep = batch.parse_sweep({**SHORT, 'duration': 4.995, 'ramp_time': 1.0, 'control': control,
+                               'parameters': {'control.end_stop_guard.engage': [0.0, 0.9]}},
+                              source='guard sweep')
+    frame = batch.run_sweep(sweep, workers=1, progress=False)
+    unguarded = batch.run_sweep(batch.parse_sweep(
+        {**SHORT, 'duration': 4.995, 'ramp_time': 1.0, 'control': control,
+         'parameters': {'control.c_sky': [500.0]}}, source='no guard'), workers=1,
+        progress=False)
+    rms = frame['rms_vertical_accel_g'].tolist()
+    assert rms[0] != rms[1]
+    assert rms[1] == unguarded['rms_vertical_accel_g'].iloc[0]   # 0.9: never near a stop
+    scenario = batch.point_scenario(sweep, {'control.end_stop_guard.engage': 0.0})
+    assert scenario.control == {**control, 'end_stop_guard': {'engage': 0.0}}
+    expected = closed_loop_alone(sweep, scenario)
+    assert rms[0] == expected['rms_vertical_accel_g']
+    with pytest.raises(InputError) as info:
+        batch.parse_sweep({**SHORT, 'parameters': {'control.end_stop_guard.engage': [0.5]}},
+                          source='passive guard sweep')
+    assert info.value.field == 'parameters.control.end_stop_guard.engage'
 
 
 @pytest.mark.parametrize('engine, record', [('spectral', {}), ('recursion', {'duration': 20.0})])

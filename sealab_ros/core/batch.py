@@ -21,6 +21,10 @@ Sweep parameters (all optional; the grid is their Cartesian product, in file ord
                                   ``control.c_sky``); the run is then closed loop
 =========================  =====  ==============================================================
 
+``control.end_stop_guard.engage`` (``.arrest_mass``, ``.lookahead``) sweeps a parameter of the
+end-stop guard around the law (damper_laws.EndStopGuard); the guard is on at every point of
+such an axis.
+
 Values are a list (``[3000, 4500]``) or ``{start, stop, num}`` (``num`` evenly spaced values,
 ``scale: log`` for geometric spacing).
 
@@ -54,7 +58,7 @@ import yaml
 
 from sealab_ros.core import run_summary, waves
 from sealab_ros.core import scenario as scenario_mod
-from sealab_ros.core.damper_laws import LAWS
+from sealab_ros.core.damper_laws import LAWS, EndStopGuard
 from sealab_ros.core.errors import (InputError, read_yaml_file, require_known_fields,
                                     require_range)
 from sealab_ros.core.integrators import MODAL_BLOCK, Integrator
@@ -72,6 +76,7 @@ PARAMETERS = {
     'tp': 's',
 }
 CONTROL_PREFIX = 'control.'
+GUARD_PREFIX = CONTROL_PREFIX + 'end_stop_guard.'
 SWEEP_FIELDS = {'name', 'description', 'scenario', 'vessel', 'duration', 'internal_dt',
                 'control_rate', 'output_rate', 'ramp_time', 'realisations', 'seed',
                 'realisations_per_task', 'parameters', 'suspensions', 'damping_ratio_mass',
@@ -222,6 +227,8 @@ def parse_sweep(raw, source='sweep'):
     law = base_scenario.control.get('law', 'passive')
     gains = LAWS[law].required + LAWS[law].optional if law in LAWS else ()
     allowed = sorted(PARAMETERS) + [CONTROL_PREFIX + g for g in gains]
+    if law in LAWS and law != 'passive':   # a passive run is open loop: no guard to act
+        allowed += [GUARD_PREFIX + g for g in EndStopGuard.optional]
     parameters = {}
     for name, spec in parameters_raw.items():
         field = f'parameters.{name}'
@@ -315,6 +322,10 @@ def point_scenario(sweep, point):
             raw['speed'] = value
         elif name in ('hs', 'tp', 'heading_deg'):
             sea[name] = value
+        elif name.startswith(GUARD_PREFIX):
+            guard = control.get('end_stop_guard')
+            control['end_stop_guard'] = {**(guard if isinstance(guard, dict) else {}),
+                                         name[len(GUARD_PREFIX):]: value}
         elif name.startswith(CONTROL_PREFIX):
             control[name[len(CONTROL_PREFIX):]] = value
     if 'damping_ratio' in point:
