@@ -97,16 +97,51 @@ def row(case, name, gains, source, f, base, limit):
           f'{100 * f.at_max:.0f} % |', flush=True)
 
 
-def search(model, sc, law, settings, t, u, ud, since, hits, report=None):
-    """(figures, params) of a law's best gain setting on one sea, from the true state: the
-    lowest RMS a_z among the settings with no more end-stop hits than ``hits`` (the best
-    passive setting's), or among all of them if none has. ``report(f, params)`` sees each."""
+def seas_of(sc, model, seeds):
+    """[(scenario at that seed, t, u, ud)], one sea record per seed."""
+    seas = []
+    for seed in seeds:
+        s = dataclasses.replace(sc, seed=seed)
+        t, u, ud, _ = sea_record(s, model)
+        seas.append((s, t, u, ud))
+    return seas
+
+
+def pooled(figs):
+    """One Figures for runs of equal length on several seas: RMS pooled over all of them
+    (root of the mean square), end-stop hits summed, the largest stroke, means of the rest;
+    one run's own figures for one."""
+    if len(figs) == 1:
+        return figs[0]
+
+    def rms(name):
+        return float(np.sqrt(np.mean([getattr(f, name) ** 2 for f in figs])))
+    return cl.Figures(
+        accel_rms=rms('accel_rms'), roll_rms=rms('roll_rms'), pitch_rms=rms('pitch_rms'),
+        stroke_max=max(f.stroke_max for f in figs), stroke_rms=rms('stroke_rms'),
+        end_stop_hits=sum(f.end_stop_hits for f in figs),
+        damping_mean=float(np.mean([f.damping_mean for f in figs])),
+        at_max=float(np.mean([f.at_max for f in figs])),
+        heave_rate_error=rms('heave_rate_error'))
+
+
+def run_on(model, spec, seas):
+    """Figures of one law spec from the true state, pooled over ``seas`` (seas_of's);
+    figures after the start-up ramp plus 2 s."""
+    return pooled([cl.run_law(model, spec, 'truth', t, u, ud, s.control_every, s.internal_dt,
+                              since=s.ramp_time + 2.0, scenario=s, seed=s.seed)[0]
+                   for s, t, u, ud in seas])
+
+
+def search(model, candidates, seas, hits, report=None):
+    """(figures, params, spec) of the best of ``candidates`` ((params, law spec) pairs) on
+    ``seas``, from the true state: the lowest pooled RMS a_z among those with no more end-stop
+    hits than ``hits`` (the best passive setting's), or among all of them if none has.
+    ``report(f, params)`` sees each."""
     tried = []
-    for params in settings:
-        f, _ = cl.run_law(model, spec_of(model, law, params), 'truth', t, u, ud,
-                          sc.control_every, sc.internal_dt, since=since, scenario=sc,
-                          seed=sc.seed)
-        tried.append((f, params))
+    for params, spec in candidates:
+        f = run_on(model, spec, seas)
+        tried.append((f, params, spec))
         if report is not None:
             report(f, params)
     return lowest_within_hits(tried, hits)
@@ -170,8 +205,8 @@ def run_case(name, scenario_name, duration, rigid_variant, passive_settings, sea
                 print(f'|  | ({law} search) | {label(params)} | truth | {f.accel_rms:.3f} | '
                       f'{100 * (1 - f.accel_rms / base):+.1f} % |  |  |  |  | '
                       f'{f.end_stop_hits} |', flush=True)
-        best[law] = search(model, sc, law, settings, t, u, ud, since,
-                           passive[best_c].end_stop_hits, report)
+        best[law] = search(model, [(p, spec_of(model, law, p)) for p in settings],
+                           [(sc, t, u, ud)], passive[best_c].end_stop_hits, report)[:2]
     for law, (f, params) in best.items():
         row(name, law, label(params), 'truth', f, base, limit)
         try:

@@ -35,7 +35,6 @@ rule at three effective masses). The law marked "the pick" is the lowest on the 
 among all those within the hits rule: the protocol's answer, to be read on the other seeds.
 """
 import argparse
-import dataclasses
 import math
 import os
 import sys
@@ -49,7 +48,6 @@ import bench_control as bc  # noqa: E402  (the tuning grid and search are bench_
 
 from sealab_ros.core import closed_loop as cl  # noqa: E402
 from sealab_ros.core.errors import InputError  # noqa: E402
-from sealab_ros.core.scenario import sea_record  # noqa: E402
 
 #: Sea types whose realisation does not depend on the seed.
 DETERMINISTIC_SEAS = ('regular', 'impact')
@@ -66,37 +64,6 @@ GUARDS = ([{'engage': e} for e in GUARD_ENGAGES]
           + [{'arrest_mass': m} for m in GUARD_ARREST_MASSES])
 
 
-def pooled(figs):
-    """One Figures for runs of equal length on several seas: RMS pooled over all of them
-    (root of the mean square), end-stop hits summed, the largest stroke, means of the rest."""
-    def rms(name):
-        return float(np.sqrt(np.mean([getattr(f, name) ** 2 for f in figs])))
-    return cl.Figures(
-        accel_rms=rms('accel_rms'), roll_rms=rms('roll_rms'), pitch_rms=rms('pitch_rms'),
-        stroke_max=max(f.stroke_max for f in figs), stroke_rms=rms('stroke_rms'),
-        end_stop_hits=sum(f.end_stop_hits for f in figs),
-        damping_mean=float(np.mean([f.damping_mean for f in figs])),
-        at_max=float(np.mean([f.at_max for f in figs])),
-        heave_rate_error=rms('heave_rate_error'))
-
-
-def tuning_seas(sc, model, seeds):
-    """[(scenario at that seed, t, u, ud)] of the tuning seeds."""
-    seas = []
-    for seed in seeds:
-        s = dataclasses.replace(sc, seed=seed)
-        t, u, ud, _ = sea_record(s, model)
-        seas.append((s, t, u, ud))
-    return seas
-
-
-def run_on(model, spec, seas):
-    """Pooled figures of one law spec from the true state over the tuning seas."""
-    return pooled([cl.run_law(model, spec, 'truth', t, u, ud, s.control_every, s.internal_dt,
-                              since=s.ramp_time + 2.0, scenario=s, seed=s.seed)[0]
-                   for s, t, u, ud in seas])
-
-
 def tune(sc, passive_settings, quick, guard=None, tune_seeds=1, guards=None):
     """On the tuning seeds (``sc``'s seed and the ``tune_seeds - 1`` after it): (model, best
     passive c, {label: (figures, params, spec)}, passive figures), each law's gains as
@@ -106,34 +73,31 @@ def tune(sc, passive_settings, quick, guard=None, tune_seeds=1, guards=None):
     with ``guards`` (such values) the guarded law is searched instead over its gain settings
     times these guards (label ``law + end-stop guard`` either way)."""
     model = sc.model()
-    seas = tuning_seas(sc, model, range(sc.seed, sc.seed + tune_seeds))
-    passive = {c: pooled(runs) for c, runs in zip(passive_settings, zip(*[
-        bc.passive_runs(model, t, u, ud, passive_settings, s.ramp_time + 2.0).values()
-        for s, t, u, ud in seas]))}
+    seas = bc.seas_of(sc, model, range(sc.seed, sc.seed + tune_seeds))
+    runs = [bc.passive_runs(model, t, u, ud, passive_settings, s.ramp_time + 2.0)
+            for s, t, u, ud in seas]
+    passive = {c: bc.pooled([r[c] for r in runs]) for c in passive_settings}
     best_c = min(passive, key=lambda c: passive[c].accel_rms)
     hits = passive[best_c].end_stop_hits
     laws = {}
     for law, settings in bc.grid(model).items():
         settings = settings[:1] if quick else settings
-        tried = [(run_on(model, bc.spec_of(model, law, params), seas), params)
-                 for params in settings]
-        f, params = bc.lowest_within_hits(tried, hits)
-        laws[law] = (f, params, bc.spec_of(model, law, params))
+        laws[law] = bc.search(model, [(p, bc.spec_of(model, law, p)) for p in settings], seas,
+                              hits)
+        f, params, spec = laws[law]
         if guards:
-            tried = []
-            for gains in settings:
-                for value in guards:
-                    spec = {**bc.spec_of(model, law, gains), 'end_stop_guard': value}
-                    tried.append((run_on(model, spec, seas), {**gains, **value}, spec))
-            laws[law + GUARD] = bc.lowest_within_hits(tried, hits)
+            laws[law + GUARD] = bc.search(
+                model, [({**p, **g}, {**bc.spec_of(model, law, p), 'end_stop_guard': g})
+                        for p in settings for g in guards], seas, hits)
         elif guard is not None:
-            spec = {**laws[law][2], 'end_stop_guard': guard}
-            laws[law + GUARD] = (run_on(model, spec, seas), params, spec)
-        print(f'  tuned {law}: {bc.label(params)} {f.accel_rms:.3f} m/s^2 ({f.end_stop_hits} '
-              f'hits; passive {hits})' + (f'; guarded {bc.label(laws[law + GUARD][1])} '
-                                          f'{laws[law + GUARD][0].accel_rms:.3f} '
-                                          f'({laws[law + GUARD][0].end_stop_hits} hits)'
-                                          if law + GUARD in laws else ''), flush=True)
+            guarded = {**spec, 'end_stop_guard': guard}
+            laws[law + GUARD] = (bc.run_on(model, guarded, seas), params, guarded)
+        line = f'  tuned {law}: {bc.label(params)} {f.accel_rms:.3f} m/s^2 ({f.end_stop_hits} ' \
+            f'hits; passive {hits})'
+        if law + GUARD in laws:
+            fg, pg, _ = laws[law + GUARD]
+            line += f'; guarded {bc.label(pg)} {fg.accel_rms:.3f} ({fg.end_stop_hits} hits)'
+        print(line, flush=True)
     return model, best_c, laws, passive
 
 
@@ -156,10 +120,9 @@ def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=Non
     """Per seed: passive figures of every setting, each law's figures at its tuned gains (from
     the truth) and, for ``estimate_law``, from the estimate. Prints a line per seed."""
     rows = []
-    for k, seed in enumerate(seeds):
+    for k, (s, t, u, ud) in enumerate(bc.seas_of(sc, model, seeds)):
         start = time.perf_counter()
-        s = dataclasses.replace(sc, seed=seed)
-        t, u, ud, _ = sea_record(s, model)
+        seed = s.seed
         since = s.ramp_time + 2.0
         passive = bc.passive_runs(model, t, u, ud, passive_settings, since)
         truth = {}
