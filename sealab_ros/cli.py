@@ -14,6 +14,7 @@
 """
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -24,6 +25,24 @@ from sealab_ros.sweep_cli import add_sweep_parser
 from sealab_ros.fidelity.runner import add_parser as add_fidelity_parser
 
 
+def _positive_seconds(text):
+    """argparse type of --duration: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'{text!r}: must be a finite number of seconds > 0')
+    return value
+
+
+def output_folder(out, flag='--out'):
+    """``out`` if it is a folder or can be made one; checked before a run, not after it."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError(flag, 'folder', out, 'is a file; give a folder (it is made if missing)')
+    return out
+
+
 def _simulate(args):
     from sealab_ros.core.run_summary import format_summary, plot_time_histories, summarise
     from sealab_ros.core.scenario import load_scenario, sea_record
@@ -31,6 +50,11 @@ def _simulate(args):
     import dataclasses
     scenario = load_scenario(args.scenario)
     model = scenario.model()
+    out = output_folder(args.out or os.path.join('runs', scenario.name))
+    if args.duration is not None and args.duration < 2 * scenario.internal_dt:
+        raise InputError('--duration', 'seconds', args.duration,
+                         f'must span at least two internal steps ({2 * scenario.internal_dt:g} '
+                         f's at the scenario\'s internal_dt {scenario.internal_dt:g} s)')
     longer = args.duration and float(args.duration) > scenario.duration + 1e-9
     if longer:
         # A longer sea of the same spectrum and seed. A random sea's realisation depends on its
@@ -50,9 +74,10 @@ def _simulate(args):
           f'{1 / scenario.internal_dt:g} Hz internal step', flush=True)
     damping = controller = None
     law = scenario.control.get('law', 'passive')
-    if law == 'passive' and 'c' in scenario.control:
-        damping = np.broadcast_to(float(scenario.control['c']), (model.n_suspensions,))
-    elif law != 'passive':
+    if law == 'passive' and set(scenario.control) <= {'law', 'c'}:
+        if 'c' in scenario.control:    # (checked by scenario.model(): in the damper's range)
+            damping = np.broadcast_to(scenario.damper_law(model).c, (model.n_suspensions,))
+    else:
         # As the graph runs it by default: the law from the state filter's estimate, through
         # the dampers' lag (core/closed_loop.py).
         from sealab_ros.core.closed_loop import Controller
@@ -69,7 +94,6 @@ def _simulate(args):
     summary['real_time_factor'] = summary['simulated_s'] / max(summary['wall_s'], 1e-9)
     print(format_summary(summary, scenario))
     print(f'  real-time factor {summary["real_time_factor"]:.0f}x')
-    out = args.out or os.path.join('runs', scenario.name)
     os.makedirs(out, exist_ok=True)
     png = plot_time_histories(result, os.path.join(out, 'time_histories.png'),
                               title=f'{scenario.name}: {model.name}')
@@ -83,8 +107,8 @@ def _run(args):
     """The node graph of a scenario as separate processes, recorded to MCAP, then its summary."""
     from sealab_ros.graph import graph_env, graph_nodes, normalise_namespace
     from sealab_ros.launcher import launch_graph
-    out = args.out or os.path.join('runs', os.path.splitext(os.path.basename(
-        args.scenario))[0])
+    out = output_folder(args.out or os.path.join('runs', os.path.splitext(os.path.basename(
+        args.scenario))[0]))
     os.makedirs(out, exist_ok=True)
     bag = None if args.no_record else os.path.join(out, 'run.mcap')
     if bag and os.path.exists(bag):
@@ -188,7 +212,7 @@ def main(argv=None):
     p = sub.add_parser('simulate', help='offline run of a scenario (no ROS needed)')
     p.add_argument('scenario', help='scenario name in config/scenarios or a YAML path')
     p.add_argument('--out', help='output folder (default runs/<scenario>)')
-    p.add_argument('--duration', type=float,
+    p.add_argument('--duration', type=_positive_seconds,
                    help="run only the first S seconds of the scenario's sea, as sealab run "
                         '--duration does (longer than the scenario: a new, longer sea)')
     p.set_defaults(func=_simulate)
@@ -197,7 +221,7 @@ def main(argv=None):
     p.add_argument('--out', help='output folder (default runs/<scenario>)')
     p.add_argument('--namespace', help='ROS namespace (default: the scenario\'s)')
     p.add_argument('--time-mode', choices=('lockstep', 'sim', 'real'))
-    p.add_argument('--duration', type=float, help='override the run length (s)')
+    p.add_argument('--duration', type=_positive_seconds, help='override the run length (s)')
     p.add_argument('--no-record', action='store_true', help='do not record a bag')
     p.add_argument('--keep-going', action='store_true',
                    help='start the IMUs, the estimator and the controller again when one dies, '
@@ -224,7 +248,8 @@ def main(argv=None):
                    help="displacement constant: record mean, or the paper's 0 at the start")
     p.add_argument('--edge', type=float, default=10.0,
                    help='seconds left out at each end of the comparison (default 10)')
-    p.add_argument('--duration', type=float, help='override the scenario duration (s)')
+    p.add_argument('--duration', type=_positive_seconds,
+                   help='override the scenario duration (s)')
     p.add_argument('--json', help='also write the figures to this JSON file')
     p.set_defaults(func=_measured_in)
     add_sweep_parser(sub)

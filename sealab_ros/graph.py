@@ -19,7 +19,8 @@ import math
 import os
 
 from sealab_ros.core.errors import InputError
-from sealab_ros.core.scenario import estimator_settings, load_scenario, scenario_path
+from sealab_ros.core.scenario import (estimator_settings, load_scenario, measured_in_truth_path,
+                                      scenario_path)
 from sealab_ros.launcher import NodeSpec
 from sealab_ros.nodes import topics
 from sealab_ros.nodes.bag_recorder import READER_NODE as RECORDER_READER_NODE
@@ -166,9 +167,7 @@ def _measured_in_truth(scenario, model, path, ns, mode, duration, recording):
         raise InputError(path, 'measured_in', scenario.measured_in,
                          f'needs a vessel with driven heave dofs (vessel {model.name} has '
                          f'inputs {model.input_labels[model.n_probes:] or "none"})')
-    truth_name = scenario.measured_in['scenario']
-    if os.path.sep in truth_name and not os.path.isabs(truth_name):
-        truth_name = os.path.join(os.path.dirname(path), truth_name)
+    truth_name = measured_in_truth_path(path, scenario.measured_in['scenario'])
     truth = load_scenario(truth_name)
     if truth.measured_in:
         raise InputError(path, 'measured_in.scenario', truth_name,

@@ -56,13 +56,12 @@ import sys
 import tempfile
 
 import numpy as np
-import yaml
 
 from sealab_ros.bag import msgdefs
 from sealab_ros.bag.reader import Columns, open_bag
 from sealab_ros.core import seakeeping, waves
 from sealab_ros.core.displacement import accel_to_displacement
-from sealab_ros.core.errors import InputError
+from sealab_ros.core.errors import InputError, load_yaml_text, read_yaml_file
 from sealab_ros.core.figures import pyplot
 from sealab_ros.core.scenario import load_scenario, parse_scenario
 
@@ -676,19 +675,16 @@ def _scenario_of(bag):
     text = info.get('scenario')
     source = f'{bag.path}: run_info scenario'
     if not text and info.get('scenario_file') and os.path.isfile(info['scenario_file']):
-        with open(info['scenario_file'], encoding='utf-8') as handle:
-            text = handle.read()
+        raw, text = read_yaml_file(info['scenario_file'], info['scenario_file'],
+                                   'scenario file (the bag\'s run_info scenario_file)')
         source = info['scenario_file']
+    elif text:
+        raw = load_yaml_text(text, source)
     if not text:
         raise InputError(bag.path, 'run_info.scenario', None,
                          'the bag\'s sealab_ros run record holds no scenario, so the vessel, '
                          'cabin body and sea are unknown (record with sealab run, or pass '
                          'the recorder scenario_file)')
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise InputError(source, 'yaml', str(error).splitlines()[0], 'must be valid YAML') \
-            from None
     if isinstance(raw, str) and '\n' not in text.strip():
         scenario = load_scenario(text.strip())     # a scenario name (recorder parameter)
     else:
@@ -782,14 +778,18 @@ def _normalized_type(msgtype):
         return msgtype
 
 
-def load_run(path, namespace=None, label=None):
+def load_run(path, namespace=None, label=None, allow_truncated=False):
     """Open one bag and return a :class:`Run` with numpy arrays per quantity.
 
     Raises InputError (the reader's refusals; no scenario in the run record; the cabin's odom
     or accel topic missing or empty, all missing ones named; several graphs and no namespace).
+    ``allow_truncated``: a bag cut short (no footer: its recorder was killed) is read up to its
+    last complete chunk, with a warning on stderr, instead of being refused.
     """
     path = os.fspath(path)
-    bag = open_bag(path)
+    bag = open_bag(path, allow_truncated=allow_truncated)
+    if bag.truncated:
+        print(f'sealab report: warning: {bag.recovery}', file=sys.stderr)
     scenario, model = _scenario_of(bag)
     cabin = model.spec.cabin
     ns = _find_namespace(bag, cabin, namespace, scenario)
@@ -2064,6 +2064,9 @@ def _parser():
                         help='NORDFORSK craft class (default fast_small_craft)')
     parser.add_argument('--force', action='store_true',
                         help='replace a report already in the output folder')
+    parser.add_argument('--allow-truncated', action='store_true',
+                        help='read a bag cut short (its recorder killed) up to its last '
+                             'complete chunk instead of refusing it')
     return parser
 
 
@@ -2076,8 +2079,10 @@ def main(argv=None):
     out = args.out or os.path.join(os.path.dirname(os.path.abspath(args.bags[0])), 'report')
     try:
         check_output(out, args.force)
-        runs = [load_run(path, args.namespace) for path in args.bags]
-        baseline = load_run(args.baseline, args.namespace) if args.baseline else None
+        runs = [load_run(path, args.namespace, allow_truncated=args.allow_truncated)
+                for path in args.bags]
+        baseline = (load_run(args.baseline, args.namespace,
+                             allow_truncated=args.allow_truncated) if args.baseline else None)
         path = write_report(runs, out, baseline, skip_s=args.skip, fmt=args.format,
                             force=args.force, craft_class=args.craft)
     except InputError as error:

@@ -372,6 +372,36 @@ def _refused(tmp_path, capsys, *argv, match):
     return err
 
 
+def test_a_truncated_bag_is_reported_up_to_its_last_chunk_when_asked(bags, tmp_path, capsys):
+    """A recorder killed mid-run leaves no footer: refused by default (the message says how to
+    read it anyway), reported from its complete chunks with --allow-truncated, with a warning."""
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(bags['run'].read_bytes()[:len(bags['run'].read_bytes()) * 3 // 4])
+    err = _refused(tmp_path, capsys, cut, match='truncated')
+    assert '--allow-truncated' in err
+    code, out = _report(tmp_path, cut, '--allow-truncated')
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert 'sealab report: warning: ' in captured.err and 'is truncated' in captured.err
+    assert (out / 'report.md').exists()
+    full = recorded_seconds(bags['run'])
+    part = recorded_seconds(cut, allow_truncated=True)
+    assert 0.5 * full < part < full      # fewer seconds of the same sinusoid
+
+
+def recorded_seconds(path, **options):
+    return report.load_run(path, **options).duration
+
+
+def test_a_run_record_pointing_at_a_file_that_is_not_yaml_text_is_refused(tmp_path, capsys):
+    binary = tmp_path / 'scenario.yaml'
+    binary.write_bytes(bytes(range(128, 256)))
+    path = tmp_path / 'pointing.mcap'
+    with BagWriter(path, run_info={'seed': 1, 'scenario_file': str(binary)}):
+        pass
+    _refused(tmp_path, capsys, path, match='must be UTF-8 text')
+
+
 def test_bad_bags_are_refused_and_nothing_is_written(bags, tmp_path, capsys):
     good = bags['run']
     data = good.read_bytes()

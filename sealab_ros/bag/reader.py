@@ -117,8 +117,10 @@ class Bag:
                 if not allow_truncated:
                     _refuse(self.path, 'end of file', f'{self._size} bytes',
                             f'file is truncated ({scan.problem}; {scan.chunks} complete chunks, '
-                            f'{sum(scan.counts.values())} messages readable): pass '
-                            'allow_truncated=True to read the readable part')
+                            f'{sum(scan.counts.values())} messages readable): to read the '
+                            'readable part, allow truncation (sealab report '
+                            '--allow-truncated, bag_player allow_truncated:=true, '
+                            'open_bag(allow_truncated=True))')
             self._limit = scan.limit
             self.header = scan.header
             self._schemas, self._channels = scan.schemas, scan.channels

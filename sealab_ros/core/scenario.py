@@ -27,12 +27,17 @@ SCENARIO_FIELDS = {'name', 'description', 'vessel', 'vessel_overrides', 'speed',
                    'imu_preset', 'stroke_noise_std', 'record', 'displacement', 'measured_in'}
 IMU_PRESETS = ('ideal', 'mems_16g', 'tactical')
 IMPACT_FIELDS = {'type', 'case', 'amplitude', 'frequency', 'heading_deg', 'ramp_time'}
+IMPACT_HEADING_DEG = math.degrees(waves.IMPACT_HEADING)
 # ``displacement``: run a displacement_estimator on these IMU mounts (published under ``names``,
 # default the mounts; driven dof labels such as pontoon_left.heave make it a plant/drive feed).
 DISPLACEMENT_FIELDS = {'mounts', 'names'}
 # ``measured_in`` (on a scenario with driven dofs): its drive comes from the pontoon IMUs of the
 # ``scenario`` named there, run as a second graph under ``namespace`` (paper 002, 3.2.3).
 MEASURED_IN_FIELDS = {'scenario', 'namespace'}
+# ``estimator``: the state_estimator node's choices (estimator_settings).
+ESTIMATOR_FIELDS = {'filter', 'cabin_imu', 'unsprung_imu', 'suspension'}
+# A random sea's record settings come from the scenario itself (seed may be the sea's own).
+SEA_RUN_FIELDS = {'duration': 'duration', 'dt': 'internal_dt', 'speed': 'speed (or the vessel)'}
 
 
 @dataclasses.dataclass
@@ -77,8 +82,32 @@ class Scenario:
         return int(math.ceil(self.duration / (self.control_every * self.internal_dt) - 1e-9))
 
     def model(self):
-        spec = load_vessel(self.vessel, overrides=self.vessel_overrides or None)
-        return VesselModel(spec, speed=self.speed)
+        """The scenario's VesselModel, with the scenario's references to it checked (IMUs,
+        displacement mounts, damper law, estimator choices): a bad one is an InputError of the
+        scenario file, before anything runs."""
+        try:
+            spec = load_vessel(self.vessel, overrides=self.vessel_overrides or None)
+        except InputError as error:
+            if not self.vessel_overrides:
+                raise
+            load_vessel(self.vessel)    # the vessel alone loads: the overrides are at fault
+            raise InputError(self.source, f'vessel_overrides ({error.field})', error.value,
+                             f'{error.allowed} (in {error.source})') from None
+        model = VesselModel(spec, speed=self.speed)
+        check_against_model(self, model)
+        return model
+
+    def damper_law(self, model):
+        """The scenario's control law built by damper_laws.make_law for ``model`` (a passive
+        law without ``c`` takes the vessel's own damping), as the damper_controller node builds
+        it."""
+        from sealab_ros.core.damper_laws import make_law
+        spec = dict(self.control)
+        if spec.get('law') == 'passive' and 'c' not in spec:
+            spec['c'] = model.sus_c.tolist()
+        return make_law(spec, c_min=model.sus_c_min, c_max=model.sus_c_max,
+                        source=f'{self.source}: control',
+                        stroke_limits=(model.sus_lower_limit, model.sus_upper_limit))
 
 
 def scenario_path(name):
@@ -125,6 +154,10 @@ def parse_scenario(raw, source='scenario', text=None):
     sea = raw['sea']
     if not isinstance(sea, dict):
         raise InputError(source, 'sea', sea, 'must be a mapping (a wave spec)')
+    for key, field in SEA_RUN_FIELDS.items():
+        if key in sea:
+            raise InputError(source, f'sea.{key}', sea[key],
+                             f"is the scenario's own: set the scenario's {field}, not the sea's")
     control = raw.get('control') or {'law': 'passive'}
     if not isinstance(control, dict) or 'law' not in control:
         raise InputError(source, 'control', control, 'must be a mapping with a law')
@@ -142,6 +175,12 @@ def parse_scenario(raw, source='scenario', text=None):
     estimator = raw.get('estimator') or {}
     if not isinstance(estimator, dict):
         raise InputError(source, 'estimator', estimator, 'must be a mapping')
+    require_known_fields(source, estimator, ESTIMATOR_FIELDS, 'estimator')
+    for key in ('name', 'description', 'vessel'):
+        if key in raw and not (isinstance(raw[key], str) and (raw[key] or key == 'description')):
+            raise InputError(source, key, raw[key], 'must be a non-empty string')
+    if not all(isinstance(i, str) and i for i in imus):
+        raise InputError(source, 'imus', imus, 'must be a list of sensor mount names')
     imu_preset = raw.get('imu_preset', 'mems_16g')
     if imu_preset not in IMU_PRESETS:
         raise InputError(source, 'imu_preset', imu_preset, f'must be one of {IMU_PRESETS}')
@@ -166,6 +205,28 @@ def parse_scenario(raw, source='scenario', text=None):
     probe = dataclasses.replace(scenario, duration=min(duration, 1.0), internal_dt=0.01)
     sea_components(probe, None)
     return scenario
+
+
+def check_against_model(scenario, model):
+    """Refuse what in ``scenario`` does not fit ``model``: IMUs that are not its sensor mounts,
+    displacement mounts that are not the run's IMUs, a damper law or gain the vessel's dampers
+    cannot take, estimator choices that name no mount or suspension."""
+    source = scenario.source
+    mounts = list(model.mount_names)
+    unknown = [m for m in scenario.imus if m not in mounts]
+    if unknown:
+        raise InputError(source, 'imus', unknown, f'must be sensor mounts of vessel '
+                         f'{model.name}: {", ".join(mounts) or "(none)"}')
+    if scenario.displacement:
+        run_imus = list(scenario.imus) or mounts
+        missing = [m for m in scenario.displacement['mounts'] if m not in run_imus]
+        if missing:
+            raise InputError(source, 'displacement.mounts', missing,
+                             "must be IMUs of the run (the scenario's imus, else the vessel's "
+                             f'mounts): {", ".join(run_imus) or "(none)"}')
+    if model.n_suspensions:
+        scenario.damper_law(model)
+    estimator_settings(scenario, model)
 
 
 def _parse_displacement(source, raw):
@@ -197,7 +258,20 @@ def _parse_measured_in(source, raw):
     if not namespace or not all(part.isidentifier() for part in namespace.split('/')):
         raise InputError(source, 'measured_in.namespace', raw.get('namespace'),
                          'must be a non-empty ROS namespace')
+    truth = measured_in_truth_path(source, raw['scenario'])
+    if not os.path.isfile(truth):
+        raise InputError(source, 'measured_in.scenario', raw['scenario'],
+                         f'no such scenario ({truth}): a shipped scenario name, or a path '
+                         '(relative to this file)')
     return {'scenario': raw['scenario'], 'namespace': namespace}
+
+
+def measured_in_truth_path(source, name):
+    """The file of a measured_in section's truth scenario: a shipped name, an absolute path,
+    or a path relative to the scenario file ``source``."""
+    if os.path.sep in name and not os.path.isabs(name):
+        name = os.path.join(os.path.dirname(os.path.abspath(str(source))), name)
+    return scenario_path(name)
 
 
 def _sea_spec(scenario, speed):
@@ -234,6 +308,10 @@ def sea_components(scenario, model):
         require_positive(source, 'amplitude', spec.get('amplitude'), 'm')
         require_positive(source, 'frequency', spec.get('frequency', waves.IMPACT_FREQUENCY),
                          'Hz')
+        require_range(source, 'heading_deg', spec.get('heading_deg', IMPACT_HEADING_DEG),
+                      low=-360.0, high=360.0, unit='deg')
+        require_range(source, 'ramp_time', spec.get('ramp_time', scenario.ramp_time), low=0.0,
+                      unit='s')
         return None
     speed = 0.0 if model is None else model.reference_speed
     return waves.random_sea_from_spec(_sea_spec(scenario, speed), source=source)
@@ -258,7 +336,7 @@ def sea_record(scenario, model, t=None):
         field = waves.impact_input(
             spec['case'], float(spec['amplitude']),
             float(spec.get('frequency', waves.IMPACT_FREQUENCY)), probe_x=px, probe_y=py, t=t,
-            heading=math.radians(float(spec.get('heading_deg', 135.0))),
+            heading=math.radians(float(spec.get('heading_deg', IMPACT_HEADING_DEG))),
             ramp_time=float(spec.get('ramp_time', scenario.ramp_time)))
         u[:, :model.n_probes] = field.displacement
         ud[:, :model.n_probes] = field.velocity
