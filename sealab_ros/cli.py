@@ -14,33 +14,15 @@
 """
 import argparse
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
+from sealab_ros.cli_options import check_duration, output_folder
 from sealab_ros.core.errors import InputError
 from sealab_ros.sweep_cli import add_sweep_parser
 from sealab_ros.fidelity.runner import add_parser as add_fidelity_parser
-
-
-def _positive_seconds(text):
-    """argparse type of --duration: a finite number of seconds > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'{text!r}: must be a finite number of seconds > 0')
-    return value
-
-
-def output_folder(out, flag='--out'):
-    """``out`` if it is a folder or can be made one; checked before a run, not after it."""
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InputError(flag, 'folder', out, 'is a file; give a folder (it is made if missing)')
-    return out
 
 
 def _simulate(args):
@@ -94,7 +76,6 @@ def _simulate(args):
     summary['real_time_factor'] = summary['simulated_s'] / max(summary['wall_s'], 1e-9)
     print(format_summary(summary, scenario))
     print(f'  real-time factor {summary["real_time_factor"]:.0f}x')
-    os.makedirs(out, exist_ok=True)
     png = plot_time_histories(result, os.path.join(out, 'time_histories.png'),
                               title=f'{scenario.name}: {model.name}')
     with open(os.path.join(out, 'summary.json'), 'w') as handle:
@@ -109,7 +90,6 @@ def _run(args):
     from sealab_ros.launcher import launch_graph
     out = output_folder(args.out or os.path.join('runs', os.path.splitext(os.path.basename(
         args.scenario))[0]))
-    os.makedirs(out, exist_ok=True)
     bag = None if args.no_record else os.path.join(out, 'run.mcap')
     if bag and os.path.exists(bag):
         raise InputError(bag, 'output', bag, 'exists; refusing to overwrite (use --out)')
@@ -212,7 +192,7 @@ def main(argv=None):
     p = sub.add_parser('simulate', help='offline run of a scenario (no ROS needed)')
     p.add_argument('scenario', help='scenario name in config/scenarios or a YAML path')
     p.add_argument('--out', help='output folder (default runs/<scenario>)')
-    p.add_argument('--duration', type=_positive_seconds,
+    p.add_argument('--duration', type=float,
                    help="run only the first S seconds of the scenario's sea, as sealab run "
                         '--duration does (longer than the scenario: a new, longer sea)')
     p.set_defaults(func=_simulate)
@@ -221,7 +201,7 @@ def main(argv=None):
     p.add_argument('--out', help='output folder (default runs/<scenario>)')
     p.add_argument('--namespace', help='ROS namespace (default: the scenario\'s)')
     p.add_argument('--time-mode', choices=('lockstep', 'sim', 'real'))
-    p.add_argument('--duration', type=_positive_seconds, help='override the run length (s)')
+    p.add_argument('--duration', type=float, help='override the run length (s)')
     p.add_argument('--no-record', action='store_true', help='do not record a bag')
     p.add_argument('--keep-going', action='store_true',
                    help='start the IMUs, the estimator and the controller again when one dies, '
@@ -248,7 +228,7 @@ def main(argv=None):
                    help="displacement constant: record mean, or the paper's 0 at the start")
     p.add_argument('--edge', type=float, default=10.0,
                    help='seconds left out at each end of the comparison (default 10)')
-    p.add_argument('--duration', type=_positive_seconds,
+    p.add_argument('--duration', type=float,
                    help='override the scenario duration (s)')
     p.add_argument('--json', help='also write the figures to this JSON file')
     p.set_defaults(func=_measured_in)
@@ -260,6 +240,7 @@ def main(argv=None):
         return report.main(argv[1:])
     args = parser.parse_args(argv)
     try:
+        check_duration(getattr(args, 'duration', None))
         return args.func(args)
     except InputError as error:
         print(f'sealab: error: {error}', file=sys.stderr)

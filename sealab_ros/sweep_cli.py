@@ -8,6 +8,7 @@ Wired into ``sealab`` by ``add_sweep_parser(sub)`` in :func:`sealab_ros.cli.main
 """
 import json
 import os
+import sys
 
 
 def add_sweep_parser(subparsers):
@@ -30,14 +31,37 @@ def add_sweep_parser(subparsers):
     return p
 
 
+def _check_options(args):
+    """Refuse option values a run would trip over (or silently read as the default) before the
+    sweep file is read: counts < 1, an empty scheduler address."""
+    from sealab_ros.core.errors import InputError
+    counts = (('--workers', 'processes', args.workers, 'all cores'),
+              ('--local-cluster', 'workers', args.local_cluster, 'the local process pool'),
+              ('--realisations', 'realisations', args.realisations, "the sweep file's"))
+    for flag, field, value, default in counts:
+        if value is not None and value < 1:
+            raise InputError(flag, field, value,
+                             f'must be an integer >= 1 (leave it out for {default})')
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise InputError('--scheduler', 'address', args.scheduler,
+                         'must be the address of a dask scheduler (e.g. tcp://host:8786)')
+
+
 def run_sweep_command(args):
+    from sealab_ros.cli_options import check_duration, output_folder
     from sealab_ros.core import batch
+    from sealab_ros.core.errors import InputError
+    _check_options(args)
+    check_duration(args.duration)
     sweep = batch.load_sweep(args.sweep, overrides={'realisations': args.realisations,
                                                     'duration': args.duration})
-    out = args.out or os.path.join('runs', 'sweeps', sweep.name)
-    os.makedirs(out, exist_ok=True)
+    if args.optimise and not sweep.optimise:
+        raise InputError(sweep.source, 'optimise', None,
+                         'is required by --optimise: optimise.parameters with [low, high] '
+                         'bounds (and optionally metric, stroke_fraction, max_evaluations)')
+    out = output_folder(args.out or os.path.join('runs', 'sweeps', sweep.name))
     client = None
-    if args.scheduler or args.local_cluster:
+    if args.scheduler is not None or args.local_cluster is not None:
         client = batch.make_client(args.scheduler, args.local_cluster)
         print(f'[sealab] dask: {client.dashboard_link or client.scheduler.address}', flush=True)
     progress = not args.no_progress
@@ -58,6 +82,10 @@ def run_sweep_command(args):
             stats = batch.point_statistics(frame, sweep, metric)
             print(f'\n{metric} (mean +- {int(batch.CONFIDENCE * 100)} % half-width):')
             print(stats.drop(columns='point').to_string(index=False))
+    missing = [m for m in sweep.metrics if m not in frame.columns]
+    if missing:
+        print(f'\n[sealab] not computed by these runs (too short a record, or no random sea '
+              f'long enough to measure): {", ".join(missing)}', file=sys.stderr)
     print(f'\n[sealab] wrote {", ".join(tables + plots)}')
     return 0
 

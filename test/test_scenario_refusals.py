@@ -154,12 +154,13 @@ def test_every_shipped_scenario_builds_its_model_and_law():
 
 # -- the offline CLI's options ---------------------------------------------------------------
 
-@pytest.mark.parametrize('value', ['nan', 'inf', '0', '-1', 'abc'])
-def test_simulate_duration_must_be_a_positive_number(capsys, value):
-    with pytest.raises(SystemExit) as info:
-        main(['simulate', 'default', '--duration', value])
-    assert info.value.code == 2
-    assert 'must be a finite number of seconds > 0' in capsys.readouterr().err
+@pytest.mark.parametrize('verb', ['simulate', 'run', 'measured-in'])
+@pytest.mark.parametrize('value', ['nan', 'inf', '0', '-1'])
+def test_duration_must_be_a_positive_number(capsys, verb, value):
+    assert main([verb, 'default', '--duration', value]) == 2
+    err = capsys.readouterr().err
+    assert f'--duration: seconds = {float(value)!r}: must be a finite number of seconds > 0' \
+        in err, err
 
 
 def test_simulate_duration_shorter_than_two_steps_and_out_on_a_file_are_refused_first(

@@ -86,6 +86,33 @@ OPTIMISE_FIELDS = {'parameters', 'metric', 'stroke_fraction', 'max_evaluations'}
 DEFAULT_METRICS = ('rms_vertical_accel_g', 'iso2631_wk_rms_ms2', 'msi_percent_iso',
                    'stroke_max_abs_m')
 DEFAULT_REALISATIONS_PER_TASK = 4
+#: What a grid value or an optimise bound of a parameter must be (require_range bounds, the unit
+#: PARAMETERS'); the point's own scenario, vessel (e.g. its damper range) and law come on top.
+PARAMETER_RANGES = {
+    'suspension_stiffness': {'low': 0.0},
+    'suspension_damping': {'low': 0.0},
+    'damping_ratio': {'low': 0.0, 'low_inclusive': False},
+    'speed': {'low': 0.0},
+    'hs': {'low': 0.0, 'low_inclusive': False},
+    'tp': {'low': 0.0, 'low_inclusive': False},
+}
+#: Parameters that change a point's VesselModel (the others change its sea or law).
+VESSEL_PARAMETERS = {'suspension_stiffness', 'suspension_damping', 'damping_ratio', 'speed'}
+#: Parameters ``optimise`` may vary, besides the law's ``control.<gain>``.
+OPTIMISABLE = ('suspension_stiffness', 'suspension_damping', 'damping_ratio')
+#: Metric columns of every run's row (flatten_summary of run_summary.summarise), beside the
+#: per-suspension and per-contact ones (see metric_columns). The ISO 2631 and NORDFORSK ones
+#: need more than 64 output samples after the ramp, sea_measured.* a random sea of more than
+#: 20 peak periods.
+RUN_METRICS = ('simulated_s', 'rms_vertical_accel_g', 'peak_vertical_accel_g',
+               'rms_lateral_accel_g', 'rms_roll_deg', 'rms_pitch_deg', 'iso2631_wk_rms_ms2',
+               'msdv_z_ms15', 'msi_percent_iso', 'stroke_max_abs_m', 'stroke_rms_max_m',
+               'end_stop_hits_total')
+#: The NORDFORSK criteria run_summary.summarise judges (columns nordforsk.<criterion>.passed).
+NORDFORSK_CRITERIA = ('rms_vertical_accel_bridge_g', 'rms_lateral_accel_bridge_g',
+                      'rms_roll_deg')
+#: seakeeping.measured_hs_tp's entries (columns sea_measured.<key>).
+SEA_MEASURED = ('hs', 'tp', 'tz', 'fp', 'm0', 'm2', 'df')
 #: Spectral engine: the modal transient after the ramp is dropped below this fraction of its
 #: start (far below rounding).
 TRANSIENT_FLOOR = 1e-30
@@ -225,17 +252,13 @@ def parse_sweep(raw, source='sweep'):
         raise InputError(source, 'parameters', parameters_raw,
                          'must be a mapping parameter -> values')
     law = base_scenario.control.get('law', 'passive')
-    gains = LAWS[law].required + LAWS[law].optional if law in LAWS else ()
-    allowed = sorted(PARAMETERS) + [CONTROL_PREFIX + g for g in gains]
-    if law in LAWS and law != 'passive':   # a passive run is open loop: no guard to act
-        allowed += [GUARD_PREFIX + g for g in EndStopGuard.optional]
+    allowed = parameter_names(law)
     parameters = {}
     for name, spec in parameters_raw.items():
         field = f'parameters.{name}'
-        if name not in allowed:
-            raise InputError(source, field, spec, f'unknown parameter; allowed: '
-                             f'{", ".join(allowed)} (control gains of the law {law!r})')
-        parameters[name] = _values(source, field, spec)
+        _check_parameter_name(source, field, name, spec, allowed, law)
+        parameters[name] = tuple(_check_value(source, field, name, value)
+                                 for value in _values(source, field, spec))
     if 'damping_ratio' in parameters and 'suspension_damping' in parameters:
         raise InputError(source, 'parameters.damping_ratio', parameters['damping_ratio'],
                          'give damping_ratio or suspension_damping, not both')
@@ -250,12 +273,17 @@ def parse_sweep(raw, source='sweep'):
     cabin = model.spec.body(model.spec.cabin) if model.spec.cabin else None
     default_mass = cabin.mass / max(1, len(model.suspension_names)) if cabin else None
     ratio_mass = raw.get('damping_ratio_mass', default_mass)
-    if 'damping_ratio' in parameters:
-        ratio_mass = require_range(source, 'damping_ratio_mass', ratio_mass, low=0.0,
-                                   low_inclusive=False, unit='kg')
+    if 'damping_ratio_mass' in raw or 'damping_ratio' in parameters:
+        ratio_mass = _ratio_mass(source, ratio_mass)
+    columns = metric_columns(model)
     metrics = raw.get('metrics', list(DEFAULT_METRICS))
-    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
-        raise InputError(source, 'metrics', metrics, 'must be a list of metric column names')
+    if not isinstance(metrics, list) or not metrics \
+            or not all(isinstance(m, str) for m in metrics):
+        raise InputError(source, 'metrics', metrics,
+                         f'must be a non-empty list of metric column names, e.g. '
+                         f'[{", ".join(DEFAULT_METRICS)}]')
+    for i, metric in enumerate(metrics):
+        _check_metric(source, f'metrics[{i}]', metric, columns)
     sweep = Sweep(
         name=str(raw.get('name', os.path.splitext(os.path.basename(str(source)))[0])),
         source=str(source), base_raw=base_raw, parameters=parameters,
@@ -263,15 +291,101 @@ def parse_sweep(raw, source='sweep'):
         suspensions=tuple(suspensions), damping_ratio_mass=ratio_mass,
         metrics=tuple(metrics), optimise={},
         base_stiffness=dict(zip(model.suspension_names, model.sus_k.tolist())))
-    sweep.optimise = _parse_optimise(sweep, raw.get('optimise'))
-    # Every value of every parameter must make a valid scenario (checked at the base point).
+    # The base point's law (a gain the dampers cannot take), then every value of every
+    # parameter: each must make a run that starts (checked at the base point; damping ratios
+    # also at the stiffest and softest corner of the grid).
+    _check_point(sweep, {}, 'control', base_scenario.control, model)
     for name, values in parameters.items():
         for value in values:
-            point_scenario(sweep, {name: value})
+            _check_point(sweep, {name: value}, f'parameters.{name}', value, model)
+    if 'damping_ratio' in parameters and 'suspension_stiffness' in parameters:
+        _check_damping_corners(sweep, parameters['suspension_stiffness'],
+                               parameters['damping_ratio'], 'parameters.damping_ratio')
+    sweep.optimise = _parse_optimise(sweep, raw.get('optimise'), law, model)
     return sweep
 
 
-def _parse_optimise(sweep, raw):
+def parameter_names(law):
+    """The parameters a sweep of a run under the damper ``law`` may vary: PARAMETERS, the law's
+    gains (``control.<gain>``) and, closed loop, the end-stop guard's fields."""
+    gains = LAWS[law].required + LAWS[law].optional if law in LAWS else ()
+    allowed = sorted(PARAMETERS) + [CONTROL_PREFIX + g for g in gains]
+    if law in LAWS and law != 'passive':   # a passive run is open loop: no guard to act
+        allowed += [GUARD_PREFIX + g for g in EndStopGuard.optional]
+    return allowed
+
+
+def _check_parameter_name(source, field, name, value, allowed, law, what='unknown parameter'):
+    """Refuse a parameter ``name`` not in ``allowed`` (parameter_names of ``law``)."""
+    if name not in allowed:
+        raise InputError(source, field, value, f'{what}; allowed: {", ".join(allowed)} '
+                         f'(control gains of the law {law!r})')
+
+
+def _check_value(source, field, name, value):
+    """``value`` of parameter ``name`` if PARAMETER_RANGES allows it, else an InputError."""
+    limits = PARAMETER_RANGES.get(name)
+    if limits is None:
+        return value
+    unit = PARAMETERS.get(name, '-')
+    return require_range(source, field, value, unit='' if unit == '-' else unit, **limits)
+
+
+def _ratio_mass(source, value):
+    return require_range(source, 'damping_ratio_mass', value, low=0.0, low_inclusive=False,
+                         unit='kg')
+
+
+def metric_columns(model):
+    """The metric columns of a run of ``model`` as flatten_summary names them: what a sweep's
+    ``metrics`` and ``optimise.metric`` may name."""
+    names = list(RUN_METRICS)
+    for s in model.suspension_names:
+        names += [f'strokes.{s}.rms_m', f'strokes.{s}.max_abs_m', f'end_stop_hits.{s}']
+    names += [f'contact_dry_fraction.{c}' for c in model.contact_names]
+    names += [f'nordforsk.{c}.passed' for c in NORDFORSK_CRITERIA]
+    names += [f'sea_measured.{k}' for k in SEA_MEASURED]
+    return tuple(names)
+
+
+def _check_metric(source, field, metric, columns):
+    if isinstance(metric, str) and metric in columns:
+        return metric
+    import difflib
+    close = difflib.get_close_matches(str(metric), columns, n=1)
+    hint = f' (did you mean {close[0]}?)' if close else ''
+    raise InputError(source, field, metric,
+                     f'unknown metric{hint}; the runs compute: {", ".join(columns)}')
+
+
+def _check_point(sweep, point, field, value, base_model=None):
+    """Refuse a point whose run could not start: its scenario, vessel (the overrides, e.g. a
+    damping outside the damper's range) and damper law are built as a run builds them, and
+    what they refuse is reported as the sweep's ``field`` = ``value``. ``base_model``: the base
+    point's VesselModel, used for a point that leaves the vessel as it is."""
+    try:
+        scenario = point_scenario(sweep, point)
+        if base_model is None or set(point) & VESSEL_PARAMETERS:
+            scenario.model()    # builds the vessel and checks the scenario's law against it
+        else:
+            scenario_mod.check_against_model(scenario, base_model)
+    except InputError as error:
+        if error.source == sweep.source and error.field == field:
+            raise
+        raise InputError(sweep.source, field, value, f'{error.allowed} (there {error.source}: '
+                         f'{error.field} = {error.value!r})') from None
+
+
+def _check_damping_corners(sweep, stiffness, ratio, field):
+    """c = 2 zeta sqrt(k m) grows with k and zeta: within the damper's range at the softest,
+    least damped and at the stiffest, most damped point, so within it everywhere between."""
+    for k, zeta in ((min(stiffness), min(ratio)), (max(stiffness), max(ratio))):
+        _check_point(sweep, {'suspension_stiffness': k, 'damping_ratio': zeta}, field, zeta)
+
+
+def _parse_optimise(sweep, raw, law, model):
+    """The ``optimise`` section: bounds checked as the grid's values (names against the
+    ``law``, values on the base ``model``), the metric against the runs' columns."""
     if raw is None:
         return {}
     source = sweep.source
@@ -282,25 +396,51 @@ def _parse_optimise(sweep, raw):
     if not isinstance(params, dict) or not params:
         raise InputError(source, 'optimise.parameters', params,
                          'must map parameters to [low, high] bounds')
+    allowed = [n for n in parameter_names(law)
+               if n in OPTIMISABLE or n.startswith(CONTROL_PREFIX)]
     bounds = {}
     for name, pair in params.items():
         field = f'optimise.parameters.{name}'
-        if name not in ('suspension_stiffness', 'suspension_damping', 'damping_ratio') \
-                and not name.startswith(CONTROL_PREFIX):
-            raise InputError(source, field, pair, 'can optimise suspension_stiffness, '
-                             'suspension_damping, damping_ratio or control.<gain>')
-        if (not isinstance(pair, list) or len(pair) != 2
-                or _number(source, field, pair[0]) >= _number(source, field, pair[1])):
+        _check_parameter_name(source, field, name, pair, allowed, law,
+                              'not a parameter optimise can vary')
+        if not isinstance(pair, list) or len(pair) != 2:
             raise InputError(source, field, pair, 'must be [low, high] with low < high')
-        bounds[name] = (float(pair[0]), float(pair[1]))
+        low, high = (_check_value(source, f'{field}[{i}]', name,
+                                  _number(source, f'{field}[{i}]', value))
+                     for i, value in enumerate(pair))
+        if not low < high:
+            raise InputError(source, field, pair, 'must be [low, high] with low < high')
+        if name == 'damping_ratio':
+            _ratio_mass(source, sweep.damping_ratio_mass)
+        for i, value in enumerate((low, high)):
+            _check_point(sweep, {name: value}, f'{field}[{i}]', value, model)
+        bounds[name] = (low, high)
+    if 'damping_ratio' in bounds and 'suspension_damping' in bounds:
+        raise InputError(source, 'optimise.parameters.damping_ratio', params['damping_ratio'],
+                         'give damping_ratio or suspension_damping, not both')
+    # What the optimiser varies, with the grid's first values it keeps (optimise_fixed).
+    ranges = {**{n: (v,) for n, v in optimise_fixed(sweep, bounds).items()}, **bounds}
+    if 'damping_ratio' in ranges and 'suspension_stiffness' in ranges \
+            and {'damping_ratio', 'suspension_stiffness'} & set(bounds):
+        name = 'damping_ratio' if 'damping_ratio' in bounds else 'suspension_stiffness'
+        _check_damping_corners(sweep, ranges['suspension_stiffness'], ranges['damping_ratio'],
+                               f'optimise.parameters.{name}')
     fraction = require_range(source, 'optimise.stroke_fraction', raw.get('stroke_fraction', 0.9),
                              low=0.0, high=1.0, low_inclusive=False)
     evaluations = _integer(source, 'optimise.max_evaluations', raw.get('max_evaluations', 40), 4)
-    metric = raw.get('metric', 'rms_vertical_accel_g')
-    if not isinstance(metric, str):
-        raise InputError(source, 'optimise.metric', metric, 'must be a metric column name')
+    metric = _check_metric(source, 'optimise.metric', raw.get('metric', 'rms_vertical_accel_g'),
+                           metric_columns(model))
     return {'bounds': bounds, 'metric': metric, 'stroke_fraction': fraction,
             'max_evaluations': evaluations}
+
+
+def optimise_fixed(sweep, bounds):
+    """The grid's parameters an optimisation over ``bounds`` keeps, at their first values: all
+    but the optimised ones and, when one of suspension_damping and damping_ratio is optimised,
+    the other (both set the damping; the grid's would override the optimiser's)."""
+    damping = {'suspension_damping', 'damping_ratio'}
+    dropped = set(bounds) | (damping if damping & set(bounds) else set())
+    return {p: v[0] for p, v in sweep.parameters.items() if p not in dropped}
 
 
 def point_scenario(sweep, point):
@@ -818,7 +958,11 @@ def _progress(total, enabled, desc):
 
 
 def run_tasks(sweep, tasks, workers=None, client=None, progress=True):
-    """Rows of all tasks, in task order, from a dask ``client``, a process pool or in-process."""
+    """Rows of all tasks, in task order, from a dask ``client``, a process pool or in-process.
+
+    ``workers``: processes of the pool, an integer >= 1 (None: all cores)."""
+    if workers is not None:
+        _integer('batch.run_tasks', 'workers', workers, 1)
     rows_per_task = [None] * len(tasks)
     total = sum(len(task[2]) for task in tasks)
     with _progress(total, progress, sweep.name) as bar:
@@ -835,7 +979,7 @@ def run_tasks(sweep, tasks, workers=None, client=None, progress=True):
                 rows_per_task[i] = run_task(sweep, *task)
                 bar.update(len(task[2]))
         else:
-            workers = min(workers or os.cpu_count() or 1, len(tasks))
+            workers = min((os.cpu_count() or 1) if workers is None else workers, len(tasks))
             with _worker_environment(), concurrent.futures.ProcessPoolExecutor(
                     max_workers=workers, mp_context=multiprocessing.get_context('spawn')) as pool:
                 futures = {pool.submit(run_task, sweep, *task): i for i, task in enumerate(tasks)}
@@ -878,12 +1022,16 @@ def run_sweep(sweep, workers=None, client=None, progress=True):
 
 
 def make_client(scheduler=None, local_workers=None):
-    """A dask.distributed Client: of a running scheduler, or of a new LocalCluster."""
+    """A dask.distributed Client: of a running scheduler, or of a new LocalCluster of
+    ``local_workers`` processes (an integer >= 1; None: all cores)."""
+    if local_workers is not None:
+        _integer('batch.make_client', 'local_workers', local_workers, 1)
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler)
-    cluster = LocalCluster(n_workers=local_workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=None)
+    n_workers = (os.cpu_count() or 1) if local_workers is None else local_workers
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
     return Client(cluster)
 
 
@@ -997,7 +1145,8 @@ def optimise(sweep, bounds=None, metric=None, stroke_fraction=None, max_evaluati
     ``bounds``: parameter -> (low, high). Constraint: the largest stroke of every realisation
     stays within ``stroke_fraction`` of the end-stop distance (so no end-stop hits). Common
     random numbers (the sweep's seeds at every evaluation) make the objective deterministic.
-    Parameters not optimised keep the first value of the sweep grid (or the base scenario's).
+    Parameters not optimised keep the first value of the sweep grid (or the base scenario's;
+    see :func:`optimise_fixed`).
     """
     import pandas as pd
     import scipy.optimize
@@ -1012,7 +1161,7 @@ def optimise(sweep, bounds=None, metric=None, stroke_fraction=None, max_evaluati
     names = list(bounds)
     low = np.array([bounds[n][0] for n in names])
     high = np.array([bounds[n][1] for n in names])
-    fixed = {p: v[0] for p, v in sweep.parameters.items() if p not in bounds}
+    fixed = optimise_fixed(sweep, bounds)
     limit = stroke_limit(point_scenario(sweep, fixed).model())
     history = []
     cache = {}
