@@ -132,12 +132,18 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
                                   'names': _yaml_list(section.get('names', section['mounts']))})
                               + remap))
     specs += truth_specs
+    # The bag holds this graph's topics (and its truth graph's), not another graph's on the
+    # same ROS domain.
+    graph_namespaces = [ns or '/'] + ([f'{ns}/{scenario.measured_in["namespace"]}']
+                                      if scenario.measured_in else [])
     if bag:
         specs.append(NodeSpec('bag_recorder', NODE_MODULES['bag_recorder'],
                               # Wall-clock timers: its discovery must run before t = 0.
                               args('bag_recorder', {'output': os.path.abspath(bag),
                                                     'scenario_file': path,
-                                                    'publish_time': 'header'},
+                                                    'publish_time': 'header',
+                                                    'publisher_namespaces': _yaml_list(
+                                                        graph_namespaces)},
                                    clock_user=False, scenario_param=False),
                               stop_last=True))
     return scenario, model, specs

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_test_utils import REPO_ROOT, next_domain_id, ros_env
+from ros_test_utils import (REPO_ROOT, RunningProcess, next_domain_id, ros_env,
+                            stop_process_group)
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.core.scenario import scenario_path
 from sealab_ros.core.vessel_file import vessel_path
@@ -158,12 +159,37 @@ def test_two_namespaced_graphs_run_side_by_side_without_crosstalk(tmp_path, env)
                 os.killpg(process.pid, 9)
     for process, output in zip(procs, outputs):
         assert process.returncode == 0, output[-4000:]
+    # Each bag holds its own graph: the recorder keeps the topics its graph's nodes publish.
+    for mine, other in (('a', 'b'), ('b', 'a')):
+        recorded = open_bag(os.path.join(tmp_path, mine, 'run.mcap')).topics
+        assert f'/{mine}/plant/platform/odom' in recorded
+        assert not [t for t in recorded if t.startswith(f'/{other}/')], sorted(recorded)
     # Namespace a's truth equals a solo run of the same scenario: nothing from b got in.
     code, output = sealab_run(scenario, os.path.join(tmp_path, 'solo'), env)
     assert code == 0, output[-4000:]
     side = truth(os.path.join(tmp_path, 'a', 'run.mcap'), '/a/plant/platform/odom')
     solo = truth(os.path.join(tmp_path, 'solo', 'run.mcap'), '/plant/platform/odom')
     assert np.array_equal(side['pose.pose.position.z'], solo['pose.pose.position.z'])
+
+
+def test_a_graph_does_not_start_in_a_namespace_another_graph_uses(tmp_path, env):
+    """Two graphs on one ROS domain and namespace would mix their seas, clocks and commands:
+    the second plant sees a second wave_generator on its wave/block before t = 0 and ends the
+    run (exit non-zero, saying what to do) instead of recording a mixed run."""
+    scenario = scenario_file(tmp_path)
+    squatter = RunningProcess(
+        [sys.executable, '-m', 'sealab_ros.nodes.wave_generator', '--ros-args', '-p',
+         f'scenario:={scenario}', '-p', 'time_mode:=lockstep'], env=env, cwd=REPO_ROOT)
+    try:
+        assert squatter.wait_for_output('waiting for a subscriber', timeout=60.0), \
+            squatter.text()
+        code, output = sealab_run(scenario, os.path.join(tmp_path, 'second'), env)
+    finally:
+        stop_process_group(squatter.process)
+    assert code != 0, output[-4000:]
+    assert 'another graph runs in namespace /' in output, output[-4000:]
+    assert '/waves/block (2 wave_generator publishers)' in output, output[-4000:]
+    assert '--namespace' in output
 
 
 def test_four_imus_at_1khz_are_all_recorded(tmp_path, env):

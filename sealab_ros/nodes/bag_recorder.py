@@ -111,6 +111,7 @@ class BagRecorder(SealabNode):
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
         self._wanted = [self._resolve(t) for t in (p['topics'] or []) if t]
         self._exclude = {self._resolve(t) for t in (p['exclude_topics'] or []) if t}
+        self._namespaces = {'/' + n.strip('/') for n in (p['publisher_namespaces'] or []) if n}
         self._recorded = {}
         self._skipped = {}
         self._stopped = False
@@ -144,6 +145,10 @@ class BagRecorder(SealabNode):
              _descriptor('Topics to record; empty records every topic discovered.')),
             ('exclude_topics', Parameter.Type.STRING_ARRAY,
              _descriptor('Topics not to record when recording all topics.')),
+            ('publisher_namespaces', Parameter.Type.STRING_ARRAY,
+             _descriptor('Record only topics that a node in one of these namespaces publishes '
+                         "(a graph's own: another graph on the same ROS domain stays out of "
+                         'its bag); empty: any publisher.')),
             ('discovery_period', 1.0,
              _descriptor('Seconds between looks for new topics and publishers.',
                          float_range=(0.05, 60.0))),
@@ -212,8 +217,12 @@ class BagRecorder(SealabNode):
             info['scenario'] = p['scenario']
         if p['scenario_file']:
             info['scenario_file'] = p['scenario_file']
-            with open(p['scenario_file'], encoding='utf-8') as f:
-                info.setdefault('scenario', f.read())
+            try:
+                with open(p['scenario_file'], encoding='utf-8') as f:
+                    info.setdefault('scenario', f.read())
+            except UnicodeDecodeError:
+                raise InputError(NODE_NAME, 'scenario_file', p['scenario_file'],
+                                 'must be a UTF-8 text file (a scenario YAML)') from None
         merged = {}
         for path in p['params_files'] or []:
             with open(path, encoding='utf-8') as f:
@@ -259,6 +268,9 @@ class BagRecorder(SealabNode):
             infos = self.get_publishers_info_by_topic(topic)
             if not infos:
                 continue  # only subscribers so far: wait for a publisher
+            if self._namespaces and not any(
+                    ('/' + info.node_namespace.strip('/')) in self._namespaces for info in infos):
+                continue  # another graph's topic (so far: ours may publish it later)
             self._subscribe(topic, types[0], infos)
 
     def _subscribe(self, topic, msgtype, infos):

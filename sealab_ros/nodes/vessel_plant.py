@@ -34,6 +34,7 @@ two ends, held linearly (``core.measured_in.drive_block``). In lockstep the plan
 them (``drive_timeout``); once that wait expires the feed counts as ended and the last
 displacement is held (velocity 0) without waiting again. In sim/real a missing sample is held.
 """
+import os
 import threading
 import time
 
@@ -340,6 +341,23 @@ class VesselPlant(SealabNode):
             time.sleep(0.05)
             missing = uncovered()
 
+    def _shared_topics(self):
+        """Why this graph cannot start, if another graph runs in its namespace on the same ROS
+        domain (two clocks, two seas, two controllers on one set of topics), else ''."""
+        own = {self.pub_clock.topic_name: 'vessel_plant',
+               self.resolve_topic_name(topics.WAVE_BLOCK): 'wave_generator',
+               self.resolve_topic_name(topics.DAMPER_COMMAND): 'damper_controller'}
+        shared = {topic: count for topic in own
+                  if (count := self.count_publishers(topic)) > 1}
+        if not shared:
+            return ''
+        listed = ', '.join(f'{topic} ({count} {own[topic]} publishers)'
+                           for topic, count in shared.items())
+        return (f'another graph runs in namespace {self.get_namespace()} on ROS_DOMAIN_ID '
+                f'{os.environ.get("ROS_DOMAIN_ID", "0")}: {listed}; not starting, as both '
+                'runs would mix their messages. Give this run its own --namespace (or '
+                'ROS_DOMAIN_ID)')
+
     def _loop_imus(self, names):
         """The mounts of the loop_imus parameter, checked against the vessel's."""
         if list(names) == ['scenario']:
@@ -380,6 +398,10 @@ class VesselPlant(SealabNode):
             else:
                 self._wait_for_recorder(deadline)
                 time.sleep(RECORDER_SETTLE)
+        shared = self._shared_topics()
+        if shared:
+            self.get_logger().error(shared)
+            return 2
         n_p = self.model.n_probes
         u = np.zeros((self.m + 1, self.model.n_inputs))
         ud = np.zeros_like(u)
