@@ -49,6 +49,12 @@ def platform_rows(model):
     return kin.vertical_q
 
 
+def cpu_seconds():
+    """User + system CPU seconds of this process and its finished children."""
+    return sum(usage.ru_utime + usage.ru_stime for usage in (
+        resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--realisations', type=int, default=1000)
@@ -83,12 +89,12 @@ def main():
         batch.simulate_realisations = lambda sc, seeds, model=None: original(
             sc, seeds, model, engine=engine)
     workers = args.workers or os.cpu_count()
-    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # The workers' CPU and this process's: a sweep of one task runs in-process, not in a pool.
+    cpu_before = cpu_seconds()
     start = time.perf_counter()
     frame = batch.run_sweep(sweep, workers=args.workers, progress=sys.stderr.isatty())
     batch_wall = time.perf_counter() - start
-    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+    cpu = cpu_seconds() - cpu_before
     solvers = frame['solver'].value_counts().to_dict()
     print(f'batch: {batch_wall:.1f} s wall for {len(frame)} runs '
           f'({batch_wall / len(frame) * 1e3:.0f} ms per run, '

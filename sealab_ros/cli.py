@@ -108,8 +108,11 @@ def _run(args):
         from sealab_ros.bag.reader import open_bag
         from sealab_ros.core.bag_summary import summarise_bag
         from sealab_ros import report
-        summary = summarise_bag(open_bag(bag), model.spec.cabin, ns,
-                                skip_s=scenario.ramp_time)
+        # The console summary and the report leave out the same start: the ramp, at most a
+        # quarter of the run.
+        run_length = args.duration or scenario.duration
+        skip = min(scenario.ramp_time, 0.25 * run_length)
+        summary = summarise_bag(open_bag(bag), model.spec.cabin, ns, skip_s=skip)
         print(f'[sealab] bag {bag}: {sum(summary["messages"].values())} messages on '
               f'{len(summary["messages"])} topics, {summary["simulated_s"]:.1f} s simulated')
         print(f'  RMS cabin vertical acceleration {summary["rms_vertical_accel_g"]:.4f} g '
@@ -121,8 +124,6 @@ def _run(args):
         with open(os.path.join(out, 'bag_summary.json'), 'w') as handle:
             json.dump(summary, handle, indent=2, default=float)
         # The full seakeeping report (tables and plots) from the bag.
-        run_length = args.duration or scenario.duration
-        skip = min(scenario.ramp_time, 0.25 * run_length)
         report_args = [bag, '--out', os.path.join(out, 'report'), '--force', '--skip',
                        f'{skip:g}']
         if ns or scenario.measured_in:   # a measured-in bag also holds the truth graph

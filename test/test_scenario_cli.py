@@ -147,6 +147,30 @@ def test_vessel_verb_prints_modes(capsys):
     assert 'zeta' in printed
 
 
+def test_vessel_verb_prints_every_shipped_vessel_and_variant(capsys):
+    """Including the Cummins variant, whose modes carry the radiation memory's states."""
+    import numpy as np
+    from sealab_ros.core.linear_analysis import modes
+    from sealab_ros.core.model import build_model
+    from sealab_ros.core.vessel_file import config_dir
+    folder = os.path.join(config_dir(), 'vessels')
+    names = []
+    for file in sorted(os.listdir(folder)):
+        if file.endswith('.yaml'):
+            with open(os.path.join(folder, file), encoding='utf-8') as handle:
+                raw = yaml.safe_load(handle)
+            names += [raw['name']] + [f'{raw["name"]}:{v}' for v in raw.get('variants', {})]
+    assert 'rescue_catamaran:bem_cummins' in names
+    for name in names:
+        assert main(['vessel', name]) == 0, (name, capsys.readouterr().err)
+        assert ' mode ' in capsys.readouterr().out, name
+    cummins = build_model('rescue_catamaran:bem_cummins')
+    roots = np.linalg.eigvals(cummins.cummins_state_matrices()[0])
+    listed = [m.eigenvalue for m in modes(cummins)]
+    assert len(listed) == np.sum(roots.imag >= -1e-12) > 2 * cummins.n
+    assert all(np.min(np.abs(roots - value)) < 1e-9 for value in listed)
+
+
 def test_vessel_verb_prints_an_overdamped_root_as_a_time_constant(capsys):
     """The three-wing craft's hull heave has real roots: a time constant, not 'zeta 1.000'."""
     from sealab_ros.core.linear_analysis import modes

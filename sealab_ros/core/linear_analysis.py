@@ -30,15 +30,24 @@ class Mode:
 
 
 def modes(model, C=None, K=None):
-    """Modes sorted by natural frequency; one entry per complex pair, each real root alone."""
-    A, _ = model.state_matrices(C=C, K=K)
+    """Modes sorted by natural frequency; one entry per complex pair, each real root alone.
+
+    A vessel with Cummins radiation elements has its memory states in the state: its modes
+    are those of ``cummins_state_matrices``, the memory's fitted poles coupled with the motion
+    (more roots than the dofs give, each labelled by the dof it moves most).
+    """
+    n = model.n
+    if model.n_radiation_states:
+        A, _ = model.cummins_state_matrices(C=C, K=K)
+    else:
+        A, _ = model.state_matrices(C=C, K=K)
     lam, vecs = np.linalg.eig(A)
     out = []
     for i in np.argsort(np.abs(lam)):
         value = lam[i]
         if value.imag < -1e-12:
             continue
-        shape = vecs[:model.n, i]
+        shape = vecs[:n, i]
         scale = np.abs(shape).max()
         shape = shape / (shape[np.argmax(np.abs(shape))] if scale > 0 else 1.0)
         wn = abs(value)
