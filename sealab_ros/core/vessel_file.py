@@ -12,20 +12,28 @@ A vessel is data, not code. A file lists
   sees it, omega_e) or ``earth_fixed`` (the surface's own vertical velocity, omega; the
   planing-strip convention the Fridsma hull was fitted with).
 - ``elements``: force elements, each with a ``type`` and a unique ``name``:
-  ``suspension`` (spring-damper between two points, stroke limits with an end stop, semi-active
-  damping between ``damping_min`` and ``damping_max`` reached with a first-order lag of
-  ``damper_bandwidth_hz``), ``water_contact`` (spring-damper between a
+  ``suspension`` (spring-damper between two points; optional ``stroke_limits: [lower < 0,
+  upper > 0]`` (m; ``.inf``: no stop that side) with an ``end_stop: {stiffness, damping}``
+  that acts beyond them (an end_stop without a stroke_limits field is refused; an explicit
+  ``stroke_limits: null`` removes the stops); semi-active damping between ``damping_min``
+  and ``damping_max`` reached with a first-order lag of ``damper_bandwidth_hz``),
+  ``water_contact`` (spring-damper between a
   point and a sea probe that lifts off when the point leaves the water), ``hydrodynamics``
   (added mass, damping and restoring matrices over one body's dofs, with forward-speed terms) and
   ``foil`` (quasi-steady lift, F = A q' + B q of the SEALAB paper).
 - ``sensor_mounts``: named points where IMUs sit, ``{body: NAME, at: [x, y, z]}``.
+- ``rigid_joins``: ``[{body: B, to: H}, ...]``: B moves with H (B not driven, joined once).
 - ``spherical_joins``: ``{body: B, to: H, at: [x, y, z]}``: B's translation follows H's point
   ``at`` (a ball joint) while B keeps its own rotations (its ``dofs``, which therefore must not
   include heave); e.g. the rescue catamaran's front arch on its spherical joint.
 - ``variants``: named edits of the same vessel (``add_bodies``, ``add_points``,
   ``add_elements``, ``remove_bodies``, ``remove_elements``, ``rigid_joins``,
   ``spherical_joins``, ``drive_bodies``, ``set`` of dotted fields), selected as
-  ``name:variant``.
+  ``name:variant``. The ``remove_*`` and ``drive_bodies`` edits are lists of existing names;
+  a variant's ``rigid_joins`` / ``spherical_joins`` replace the file's lists.
+
+Names (the vessel's and every body, point, probe, element and mount name) are non-empty strings;
+numbers are never bools (``true`` is not 1.0).
 
 Axes follow REP 103 (x forward, y left, z up). Every refused field raises
 :class:`~sealab_ros.core.errors.InputError` naming the file, the field, the value and what is
@@ -39,6 +47,7 @@ shapes for ``python -m sealab_ros.hydro VESSEL``; a ``hydrodynamics`` element wi
 import copy
 import dataclasses
 import math
+import numbers
 import os
 from typing import Optional
 
@@ -174,16 +183,17 @@ def parse_vessel(raw, source='vessel', variant=None, overrides=None):
         raise InputError(source, '(top level)', type(raw).__name__, 'must be a mapping')
     try:
         raw = copy.deepcopy(raw)
-        variants = raw.pop('variants', None) or {}
+        variants = _mapping(source, 'variants', raw.pop('variants', None), 'variants')
+        labels = {}     # where the join lists come from, for the messages
         if variant is not None:
             if variant not in variants:
                 raise InputError(source, 'variant', variant, 'must be one of: '
-                                 f'{", ".join(sorted(variants)) or "(none defined)"}')
-            raw = _apply_variant(raw, variants[variant], source, variant)
+                                 f'{", ".join(sorted(map(str, variants))) or "(none defined)"}')
+            raw, labels = _apply_variant(raw, variants[variant], source, variant)
         if overrides:
             for dotted, value in overrides.items():
                 _set_dotted(raw, dotted, value, source)
-        return _parse(raw, source, variant)
+        return _parse(raw, source, variant, labels)
     except InputError:
         raise
     except (TypeError, AttributeError, KeyError, IndexError, ValueError, OverflowError) as error:
@@ -195,6 +205,8 @@ def parse_vessel(raw, source='vessel', variant=None, overrides=None):
 
 
 def _apply_variant(raw, edit, source, variant):
+    """``(raw, labels)``: the file with the variant's edits applied; ``labels`` names the
+    variant's join lists (``rigid_joins`` -> ``variants.V.rigid_joins``) for the messages."""
     where = f'variants.{variant}'
     if not isinstance(edit, dict):
         raise InputError(source, where, edit, 'must be a mapping of edits')
@@ -209,9 +221,7 @@ def _apply_variant(raw, edit, source, variant):
         added = edit.get(f'add_{key}') or {}
         if not isinstance(added, dict):
             raise InputError(source, f'{where}.add_{key}', added, f'must be a mapping of {key}')
-        if raw.get(key) is None:
-            raw[key] = {}
-        existing = raw[key]
+        existing = raw[key] = _mapping(source, key, raw.get(key), key)
         for name, spec in added.items():
             if name in existing:
                 raise InputError(source, f'{where}.add_{key}', name, f'must not repeat one of '
@@ -221,12 +231,17 @@ def _apply_variant(raw, edit, source, variant):
     if not isinstance(added_elements, list):
         raise InputError(source, f'{where}.add_elements', added_elements,
                          'must be a list of elements')
-    raw['elements'] = list(raw.get('elements') or []) + list(added_elements)
+    elements = raw.get('elements') or []
+    if not isinstance(elements, list):
+        raise InputError(source, 'elements', elements, 'must be a list of elements')
+    raw['elements'] = elements + list(added_elements)
     bodies = raw.get('bodies') or {}
-    removed = set(edit.get('remove_bodies') or [])
+    removed = set(_name_list(source, f'{where}.remove_bodies', edit.get('remove_bodies'),
+                             bodies, 'body'))
+    element_names = {e.get('name') for e in raw['elements'] if isinstance(e, dict)}
+    remove_elements = set(_name_list(source, f'{where}.remove_elements',
+                                     edit.get('remove_elements'), element_names, 'element'))
     for name in removed:
-        if name not in bodies:
-            raise InputError(source, f'{where}.remove_bodies', name, 'must name a body')
         del bodies[name]
         if raw.get('cabin') == name:
             raw.pop('cabin')
@@ -239,7 +254,6 @@ def _apply_variant(raw, edit, source, variant):
     for m in [m for m, spec in mounts.items() if isinstance(spec, dict)
               and spec.get('body') in removed]:
         del mounts[m]
-    remove_elements = set(edit.get('remove_elements') or [])
     kept = []
     for element in raw.get('elements') or []:
         if not isinstance(element, dict):
@@ -250,19 +264,64 @@ def _apply_variant(raw, edit, source, variant):
             continue
         kept.append(element)
     raw['elements'] = kept
+    labels = {}
     for key in ('rigid_joins', 'spherical_joins'):
-        if key in edit:     # replaces the file's list (an empty list clears it)
-            raw[key] = edit[key] or []
-    drive = edit.get('drive_bodies') or []
-    for name in drive:
-        if name not in bodies:
-            raise InputError(source, f'{where}.drive_bodies', name, 'must name a body')
+        if key in edit:     # replaces the file's list (an empty list or null clears it)
+            raw[key] = [] if edit[key] is None else edit[key]
+            labels[key] = f'{where}.{key}'
+    for name in _name_list(source, f'{where}.drive_bodies', edit.get('drive_bodies'), bodies,
+                           'body'):
         bodies[name]['driven'] = True
-    for dotted, value in (edit.get('set') or {}).items():
+    for dotted, value in _mapping(source, f'{where}.set', edit.get('set'),
+                                  'dotted fields').items():
         _set_dotted(raw, dotted, value, source)
     if edit.get('description'):
         raw['description'] = f'{raw.get("description", "")} [{variant}: {edit["description"]}]'
-    return raw
+    return raw, labels
+
+
+def _name_list(source, field, value, allowed, what):
+    """``value`` as a list of names, each one of ``allowed`` (null: none)."""
+    names = ', '.join(sorted(str(a) for a in allowed if isinstance(a, str))) or '(none defined)'
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise InputError(source, field, value, f'must be a list of {what} names, of: {names}')
+    for index, name in enumerate(value):
+        if not isinstance(name, str) or name not in allowed:
+            article = 'an' if what[0] in 'aeiou' else 'a'
+            raise InputError(source, f'{field}[{index}]', name,
+                             f'must name {article} {what}: {names}')
+    return value
+
+
+def _mapping(source, field, value, what):
+    """``value`` if a mapping (null: an empty one), else InputError."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(source, field, value, f'must be a mapping of {what}')
+    return value
+
+
+def _name(source, field, value, what):
+    """``value`` if a non-empty string (a null, number or list is no name), else InputError."""
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(source, field, value, f'must be a non-empty string ({what} name)')
+    return value
+
+
+def _body_ref(source, field, value, body_names):
+    """``value`` if it names one of ``body_names``, else InputError listing them."""
+    if not isinstance(value, str) or value not in body_names:
+        raise InputError(source, field, value,
+                         f'must name a body: {", ".join(sorted(body_names))}')
+    return value
+
+
+def _is_number(value):
+    """A real number, not a bool: YAML's ``true`` is an int to Python, a slip in a file."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _set_dotted(raw, dotted, value, source):
@@ -297,8 +356,7 @@ _OPTIONAL_FIELDS = {'damping', 'damping_min', 'damping_max', 'damper_bandwidth_h
 
 def _vector(source, field, value, length):
     if (not isinstance(value, (list, tuple)) or len(value) != length
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in value)):
+            or not all(_is_number(v) and math.isfinite(v) for v in value)):
         raise InputError(source, field, value, f'must be a list of {length} finite numbers (m)')
     return tuple(float(v) for v in value)
 
@@ -313,12 +371,13 @@ def _check_keys(mapping, allowed, source, where):
     require_known_fields(source, mapping, allowed, where)
 
 
-def _parse(raw, source, variant):
+def _parse(raw, source, variant, labels=None):
+    labels = labels or {}
     _check_keys(raw, {'name', 'source', 'description', 'gravity', 'water_density', 'speed',
                       'bodies', 'points', 'probes', 'elements', 'sensor_mounts', 'rigid_joins',
                       'spherical_joins', 'notes', 'cabin', 'hull_geometry'},
                 source, '(top level)')
-    name = str(_require(raw, 'name', source, '(top level)'))
+    name = _name(source, 'name', _require(raw, 'name', source, '(top level)'), 'vessel')
     gravity = require_positive(source, 'gravity', raw.get('gravity', GRAVITY_DEFAULT), 'm/s^2')
     rho = require_positive(source, 'water_density',
                            raw.get('water_density', WATER_DENSITY_DEFAULT), 'kg/m^3')
@@ -331,6 +390,7 @@ def _parse(raw, source, variant):
     bodies = []
     for body_name, spec in raw_bodies.items():
         where = f'bodies.{body_name}'
+        _name(source, where, body_name, 'body')
         if not isinstance(spec, dict):
             raise InputError(source, where, spec, 'must be a mapping')
         _check_keys(spec, {'mass', 'inertia', 'cg', 'dofs', 'driven', 'description'},
@@ -362,39 +422,41 @@ def _parse(raw, source, variant):
         driven = spec.get('driven', False)
         if not isinstance(driven, bool):
             raise InputError(source, f'{where}.driven', driven, 'must be true or false')
-        bodies.append(Body(str(body_name), mass, inertias['roll'], inertias['pitch'], cg,
+        bodies.append(Body(body_name, mass, inertias['roll'], inertias['pitch'], cg,
                            tuple(d for d in DOF_NAMES if d in dofs), driven))
     body_names = {b.name for b in bodies}
     from sealab_ros.hydro.geometry import parse_hull_geometry   # numpy only, no BEM solver
     hull_geometry = parse_hull_geometry(raw.get('hull_geometry'), source, body_names, name)
 
     points = {}
-    for point_name, spec in (raw.get('points') or {}).items():
+    for point_name, spec in _mapping(source, 'points', raw.get('points'), 'points').items():
         where = f'points.{point_name}'
-        _check_keys(spec if isinstance(spec, dict) else {}, {'body', 'at'}, source, where)
-        body = _require(spec, 'body', source, where)
-        if body not in body_names:
-            raise InputError(source, f'{where}.body', body,
-                             f'must name a body: {", ".join(sorted(body_names))}')
-        points[str(point_name)] = Point(str(point_name), body,
-                                        _vector(source, f'{where}.at',
-                                                _require(spec, 'at', source, where), 3))
+        _name(source, where, point_name, 'point')
+        _check_mapping(spec, {'body', 'at'}, source, where)
+        body = _body_ref(source, f'{where}.body', _require(spec, 'body', source, where),
+                         body_names)
+        points[point_name] = Point(point_name, body,
+                                   _vector(source, f'{where}.at',
+                                           _require(spec, 'at', source, where), 3))
     probes = {}
-    for probe_name, spec in (raw.get('probes') or {}).items():
+    for probe_name, spec in _mapping(source, 'probes', raw.get('probes'), 'probes').items():
         where = f'probes.{probe_name}'
-        _check_keys(spec, {'at', 'rate', 'description'}, source, where)
+        _name(source, where, probe_name, 'probe')
+        _check_mapping(spec, {'at', 'rate', 'description'}, source, where)
         rate = spec.get('rate', 'encounter')
         if rate not in PROBE_RATES:
             raise InputError(source, f'{where}.rate', rate, f'must be one of {PROBE_RATES}')
-        probes[str(probe_name)] = Probe(str(probe_name), _vector(
+        probes[probe_name] = Probe(probe_name, _vector(
             source, f'{where}.at', _require(spec, 'at', source, where), 2), rate)
     mounts = {}
-    for mount_name, spec in (raw.get('sensor_mounts') or {}).items():
+    for mount_name, spec in _mapping(source, 'sensor_mounts', raw.get('sensor_mounts'),
+                                     'sensor mounts').items():
         where = f'sensor_mounts.{mount_name}'
-        body = _require(spec, 'body', source, where)
-        if body not in body_names:
-            raise InputError(source, f'{where}.body', body, 'must name a body')
-        mounts[str(mount_name)] = Point(str(mount_name), body, _vector(
+        _name(source, where, mount_name, 'sensor mount')
+        _check_mapping(spec, {'body', 'at'}, source, where)
+        body = _body_ref(source, f'{where}.body', _require(spec, 'body', source, where),
+                         body_names)
+        mounts[mount_name] = Point(mount_name, body, _vector(
             source, f'{where}.at', _require(spec, 'at', source, where), 3))
 
     raw_elements = raw.get('elements') or []
@@ -410,7 +472,8 @@ def _parse(raw, source, variant):
         if element_type not in ELEMENT_TYPES:
             raise InputError(source, f'{where}.type', element_type,
                              f'unknown element type; allowed: {", ".join(ELEMENT_TYPES)}')
-        element_name = str(_require(spec, 'name', source, where))
+        element_name = _name(source, f'{where}.name', _require(spec, 'name', source, where),
+                             'element')
         if element_name in seen:
             raise InputError(source, f'{where}.name', element_name, 'must be unique')
         seen.add(element_name)
@@ -419,21 +482,15 @@ def _parse(raw, source, variant):
         params = parser(spec, source, where, points, probes, bodies, speed)
         elements.append(Element(element_type, element_name, params))
 
-    joins = []
-    for index, join in enumerate(raw.get('rigid_joins') or []):
-        where = f'rigid_joins[{index}]'
-        body = _require(join, 'body', source, where)
-        to = _require(join, 'to', source, where)
-        for key, value in (('body', body), ('to', to)):
-            if value not in body_names:
-                raise InputError(source, f'{where}.{key}', value, 'must name a body')
-        joins.append((body, to))
-    spherical = _parse_spherical_joins(raw.get('spherical_joins') or [], source, bodies, joins)
+    joins = _parse_rigid_joins(raw.get('rigid_joins'), source, bodies,
+                               labels.get('rigid_joins', 'rigid_joins'))
+    spherical = _parse_spherical_joins(raw.get('spherical_joins'), source, bodies, joins,
+                                       labels.get('spherical_joins', 'spherical_joins'))
 
     # The body whose motions the seakeeping report judges (cabin, platform or hull).
     cabin = raw.get('cabin')
-    if cabin is not None and cabin not in body_names:
-        raise InputError(source, 'cabin', cabin, 'must name a body')
+    if cabin is not None:
+        _body_ref(source, 'cabin', cabin, body_names)
     if cabin is None or any(b.name == cabin and b.driven for b in bodies):
         cabin = next(b.name for b in bodies if not b.driven)
     spec = VesselSpec(name=name, source=str(raw.get('source', '')),
@@ -445,22 +502,57 @@ def _parse(raw, source, variant):
     return spec
 
 
-def _parse_spherical_joins(raw_joins, source, bodies, rigid_joins):
-    """((body, host, at), ...): ball joints; the body keeps only rotations of its own."""
+def _check_mapping(spec, allowed, source, where):
+    """Refuse a ``spec`` that is not a mapping, or has a key not in ``allowed``."""
+    if not isinstance(spec, dict):
+        raise InputError(source, where, spec,
+                         f'must be a mapping with fields: {", ".join(sorted(allowed))}')
+    _check_keys(spec, allowed, source, where)
+
+
+def _parse_rigid_joins(raw_joins, source, bodies, label):
+    """((body, host), ...): each body moves with its host; ``label`` names the list."""
+    if raw_joins is None:
+        return ()
     if not isinstance(raw_joins, list):
-        raise InputError(source, 'spherical_joins', raw_joins,
+        raise InputError(source, label, raw_joins, 'must be a list of {body, to} mappings')
+    by_name = {b.name: b for b in bodies}
+    joins = []
+    for index, join in enumerate(raw_joins):
+        where = f'{label}[{index}]'
+        _check_mapping(join, {'body', 'to'}, source, where)
+        body = _body_ref(source, f'{where}.body', _require(join, 'body', source, where),
+                         by_name)
+        to = _body_ref(source, f'{where}.to', _require(join, 'to', source, where), by_name)
+        if body == to:
+            raise InputError(source, f'{where}.to', to, 'must differ from body (a body '
+                             'cannot be joined to itself)')
+        if body in {j[0] for j in joins}:
+            raise InputError(source, f'{where}.body', body, 'must be joined only once (one '
+                             'host per body)')
+        if by_name[body].driven:
+            raise InputError(source, f'{where}.body', body, 'must not be driven: a rigidly '
+                             'joined body moves with its host')
+        joins.append((body, to))
+    return tuple(joins)
+
+
+def _parse_spherical_joins(raw_joins, source, bodies, rigid_joins, label='spherical_joins'):
+    """((body, host, at), ...): ball joints; the body keeps only rotations of its own."""
+    if raw_joins is None:
+        return ()
+    if not isinstance(raw_joins, list):
+        raise InputError(source, label, raw_joins,
                          'must be a list of {body, to, at} mappings')
     by_name = {b.name: b for b in bodies}
     rigid_bodies = {body for body, _ in rigid_joins}
     joins = []
     for index, join in enumerate(raw_joins):
-        where = f'spherical_joins[{index}]'
-        _check_keys(join if isinstance(join, dict) else {}, {'body', 'to', 'at'}, source, where)
-        body = _require(join, 'body', source, where)
-        to = _require(join, 'to', source, where)
-        for key, value in (('body', body), ('to', to)):
-            if value not in by_name:
-                raise InputError(source, f'{where}.{key}', value, 'must name a body')
+        where = f'{label}[{index}]'
+        _check_mapping(join, {'body', 'to', 'at'}, source, where)
+        body = _body_ref(source, f'{where}.body', _require(join, 'body', source, where),
+                         by_name)
+        to = _body_ref(source, f'{where}.to', _require(join, 'to', source, where), by_name)
         if body == to:
             raise InputError(source, f'{where}.to', to, 'must differ from body')
         if 'heave' in by_name[body].dofs:
@@ -476,7 +568,7 @@ def _parse_spherical_joins(raw_joins, source, bodies, rigid_joins):
 
 def _end(spec, key, source, where, points, probes, allow_ground=True):
     name = _require(spec, key, source, where)
-    if name in points or (allow_ground and name == GROUND):
+    if isinstance(name, str) and (name in points or (allow_ground and name == GROUND)):
         return name
     allowed = sorted(points) + ([GROUND] if allow_ground else [])
     raise InputError(source, f'{where}.{key}', name, f'must name a point: {", ".join(allowed)}')
@@ -504,18 +596,33 @@ def _parse_suspension(spec, source, where, points, probes, bodies, speed):
     bandwidth = require_range(source, f'{where}.damper_bandwidth_hz',
                               spec.get('damper_bandwidth_hz', DEFAULT_DAMPER_BANDWIDTH_HZ),
                               low=0.0, low_inclusive=False, unit='Hz')
+    # Stroke limits: dynamic stroke about static equilibrium (m), lower < 0 < upper. An
+    # infinite bound (.inf / -.inf) is no stop on that side, deliberately: the model stores a
+    # suspension without stroke_limits as (-inf, inf) and every consumer tests np.isfinite,
+    # so [-.inf, .inf] behaves as no stroke limits (the end_stop it needs is then never used).
+    # An explicit ``stroke_limits: null`` (an override or variant ``set``) also removes the
+    # stops and leaves a file's end_stop unused; a *missing* stroke_limits next to an end_stop
+    # is refused below (an end stop acts only beyond the limits: likely a forgotten field).
     limits = spec.get('stroke_limits')
     if limits is not None:
         if (not isinstance(limits, list) or len(limits) != 2
-                or not all(isinstance(v, (int, float)) for v in limits)
+                or not all(_is_number(v) for v in limits)
                 or not limits[0] < 0.0 < limits[1]):
             raise InputError(source, f'{where}.stroke_limits', limits,
-                             'must be [lower < 0, upper > 0]: dynamic stroke about static '
-                             'equilibrium (m)')
+                             'must be [lower < 0, upper > 0] numbers (not bools): dynamic '
+                             'stroke about static equilibrium (m); .inf: no stop that side')
         limits = (float(limits[0]), float(limits[1]))
-    stop = spec.get('end_stop') or {}
-    stop_k = require_range(source, f'{where}.end_stop.stiffness', stop.get('stiffness', 0.0)
-                           if limits else 0.0, low=0.0, unit='N/m')
+    stop = spec.get('end_stop')
+    if stop is None:
+        stop = {}
+    else:
+        _check_mapping(stop, {'stiffness', 'damping'}, source, f'{where}.end_stop')
+        if 'stroke_limits' not in spec:
+            raise InputError(source, f'{where}.end_stop', stop, 'needs stroke_limits: [lower '
+                             '< 0, upper > 0] (m) on the suspension (the stop acts only beyond '
+                             'them); give stroke_limits (null: no stops) or remove end_stop')
+    stop_k = require_range(source, f'{where}.end_stop.stiffness', stop.get('stiffness', 0.0),
+                           low=0.0, unit='N/m')
     stop_c = require_range(source, f'{where}.end_stop.damping', stop.get('damping', 0.0),
                            low=0.0, unit='N s/m')
     if limits and stop_k <= 0.0:
@@ -560,11 +667,15 @@ def _matrix(spec, key, source, where, size, default_zero=True):
     if value is None:
         return np.zeros((size, size))
     try:
-        matrix = np.array(value, dtype=float)
+        entries = np.array(value, dtype=object)
     except (TypeError, ValueError):
+        entries = None
+    if (entries is None or entries.shape != (size, size)
+            or not all(_is_number(v) for v in entries.flat)):   # a bool or '1' is no number
         raise InputError(source, f'{where}.{key}', value,
-                         f'must be a {size}x{size} matrix of numbers') from None
-    if matrix.shape != (size, size) or not np.all(np.isfinite(matrix)):
+                         f'must be a {size}x{size} matrix of numbers over the body dofs')
+    matrix = entries.astype(float)
+    if not np.all(np.isfinite(matrix)):
         raise InputError(source, f'{where}.{key}', value,
                          f'must be a {size}x{size} matrix of finite numbers over the body dofs')
     return matrix
