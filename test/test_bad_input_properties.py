@@ -294,3 +294,38 @@ def test_malformed_wave_blocks_are_refused(data, sizes):
         assert 'wave block' in str(error)
         return
     assert np.all(np.isfinite(t)) and np.all(np.isfinite(eta)) and np.all(np.isfinite(rate))
+
+
+def test_finite_but_implausible_messages_are_refused_like_nan():
+    """A 1e300 is finite and poisons a state as surely as a NaN: wave blocks beyond a 100 m
+    sea or with times not increasing, and values beyond common.IMPLAUSIBLE, are refused."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from sealab_ros.nodes.common import IMPLAUSIBLE, reject_nonfinite
+    from sealab_ros.nodes.topics import parse_wave_block
+
+    def block(rows):
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(size=len(rows)), MultiArrayDimension(size=3)]
+        msg.data = [float(v) for row in rows for v in row]
+        return msg
+    t, eta, rate = parse_wave_block(block([[0.0, 0.1, 0.2], [0.001, 0.11, 0.2]]), 1)
+    assert list(t) == [0.0, 0.001] and eta.shape == (2, 1)
+    for rows, words in (([[0.0, 1e6, 0.0], [0.001, 0.0, 0.0]], 'elevation beyond 100 m'),
+                        ([[0.0, 0.0, -2e3], [0.001, 0.0, 0.0]], 'rate beyond 1000 m/s'),
+                        ([[9.0, 0.0, 0.0], [0.001, 0.0, 0.0]], 'increasing'),
+                        ([[-0.025, 0.0, 0.0], [-0.024, 0.0, 0.0]], 'must be >= 0')):
+        with pytest.raises(ValueError, match=words):
+            parse_wave_block(block(rows), 1)
+    bound = (IMPLAUSIBLE['acceleration'],) * 3 + (IMPLAUSIBLE['angular_rate'],) * 3
+
+    class Counts:
+        def __init__(self):
+            self.n = 0
+
+        def increment(self, counter):
+            self.n += 1
+    counts = Counts()
+    assert reject_nonfinite([0, 0, 9.8, 0, 0, 0.1], counts, bound=bound) is not None
+    assert reject_nonfinite([0, 0, 1e300, 0, 0, 0], counts, bound=bound) is None
+    assert reject_nonfinite([0, 0, 9.8, 0, 0, -2e3], counts, bound=bound) is None
+    assert counts.n == 2

@@ -212,11 +212,13 @@ def test_stamped_stream_equals_core_stream_and_refuses_bad_samples():
     values = list(a)
     # Bad samples spliced in after sample 900: none may change the output.
     k = 901
-    stamps[k:k] = [stamps[k - 1], stamps[k - 3], stamps[k - 1] + PERIOD_NS // 2, stamps[k]]
-    values[k:k] = [1e3, 1e3, 1e3, np.nan]
+    stamps[k:k] = [stamps[k - 1], stamps[k - 3], stamps[k - 1] + PERIOD_NS // 2, stamps[k],
+                   stamps[k], stamps[k]]
+    values[k:k] = [1e3, 1e3, 1e3, np.nan, 1e300, -2e4]
     stream = StampedDisplacement(FS, window_s=4.0, hop_s=0.5)
     verdicts, out_stamps, x = feed(stream, stamps, values)
-    assert verdicts[k:k + 4] == ['out_of_order', 'out_of_order', 'off_grid', 'nonfinite']
+    assert verdicts[k:k + 6] == ['out_of_order', 'out_of_order', 'off_grid', 'nonfinite',
+                                 'out_of_range', 'out_of_range']
     assert stream.counts['accepted'] == n and stream.counts['segments'] == 1
     core = StreamingDisplacement(FS, window_s=4.0, hop_s=0.5)
     ref = np.concatenate([core.process(a).displacement, core.flush().displacement])

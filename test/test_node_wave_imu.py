@@ -288,8 +288,12 @@ def vec(v):
 WARMUP_MAX = 40
 
 
-def exchange(peer, processes, place, tmp_path, mount, params, n, nan_at=()):
+def exchange(peer, processes, place, tmp_path, mount, params, n, nan_at=(), absurd_at=(),
+             repeat_at=()):
     """Start imu_sensor, publish n truth messages, return (sent, received, process, warm-up).
+
+    The samples ``nan_at`` carry a NaN, ``absurd_at`` a finite 1e300 m/s^2 and ``repeat_at``
+    the stamp of the sample before (each must follow an accepted one): all to be refused.
 
     Discovery is not symmetric: this listener can see the node's publisher before that
     publisher has matched the listener, and a reliable volatile sample written meanwhile is
@@ -320,13 +324,17 @@ def exchange(peer, processes, place, tmp_path, mount, params, n, nan_at=()):
     sent = stream[warm:warm + n]
     for k in nan_at:
         sent[k].linear_acceleration.y = math.nan
+    for k in absurd_at:
+        sent[k].linear_acceleration.z = 1e300
+    for k in repeat_at:
+        sent[k].header.stamp = sent[k - 1].header.stamp
     for msg in sent:
         truth.publish(msg)
     first = topics.stamp_ns(sent[0].header.stamp)
 
     def received():
         return [m for m in peer.messages(measured) if topics.stamp_ns(m.header.stamp) >= first]
-    expected = n - len(nan_at)
+    expected = n - len(nan_at) - len(absurd_at) - len(repeat_at)
     expect(lambda: len(received()) >= expected, WAIT, f'{expected} measurements', node)
     return sent, received(), node, stream[:warm]
 
@@ -348,18 +356,20 @@ def test_ideal_imu_passes_the_truth_through(peer, processes, place, tmp_path):
     assert stop_cleanly(node) == 0, node.text()
 
 
-def test_mems_imu_is_seeded_filled_and_rejects_nan(peer, processes, place, tmp_path):
+def test_mems_imu_is_seeded_filled_and_rejects_nan_absurd_and_repeated_samples(
+        peer, processes, place, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from sealab_ros.nodes.common import DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC
     scenario = load_scenario(SCENARIO)
     mounts = scenario.model().mount_names
     mount = 'pontoon_left_imu'
     peer.listen(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
-    n, nan_at = 40, (17,)
+    n, nan_at, absurd_at, repeat_at = 40, (17,), (23,), (30,)
     sent, got, node, warm = exchange(peer, processes, place, tmp_path, mount,
-                                     ['preset:=mems_16g'], n, nan_at)
-    valid = [msg for k, msg in enumerate(sent) if k not in nan_at]
-    assert len(got) == len(valid), 'the NaN sample was passed on'
+                                     ['preset:=mems_16g'], n, nan_at, absurd_at, repeat_at)
+    refused = set(nan_at) | set(absurd_at) | set(repeat_at)
+    valid = [msg for k, msg in enumerate(sent) if k not in refused]
+    assert len(got) == len(valid), 'a refused sample was passed on'
     assert [m.header.stamp for m in got] == [m.header.stamp for m in valid]
     # Default seed: scenario seed * 1000 + index of the mount; the same stream offline (it
     # began with the warm-up samples).
@@ -394,8 +404,8 @@ def test_mems_imu_is_seeded_filled_and_rejects_nan(peer, processes, place, tmp_p
            node)
     status = report_of_all()
     values = {kv.key: kv.value for kv in status.values}
-    assert values['rejected'] == '1' and \
-        values['published'] == str(len(warm) + n - len(nan_at))
+    assert values['rejected'] == str(len(refused)) and values['out_of_order'] == '1' and \
+        values['published'] == str(len(warm) + n - len(refused))
     assert values['mount'] == mount and values['preset'] == 'mems_16g'
     assert stop_cleanly(node) == 0, node.text()
 

@@ -5,6 +5,9 @@ out of order, off the sampling grid or after a gap; ``StampedDisplacement`` deci
 sample (by its stamp in integer nanoseconds) before anything reaches the filters:
 
 - ``nonfinite``: NaN or inf value, refused;
+- ``out_of_range``: a finite acceleration beyond ``MAX_ACCELERATION`` (1000 g, beyond any
+  accelerometer's full scale), refused: one such sample would swamp the filters' output for
+  the rest of the segment (1e300 once left 1400 of 2250 outputs near 1e298);
 - ``out_of_order``: stamp not after the last accepted one (late or duplicate), refused;
 - ``off_grid``: after the last one but earlier than one sample period later, refused;
 - ``gap``: later than one period (one or more samples missing). The filters need a uniform
@@ -28,7 +31,8 @@ from sealab_ros.core.errors import InputError, require_positive
 SOURCE = 'StampedDisplacement'
 NS_PER_S = 1_000_000_000
 GRID_TOLERANCE = 1e-3     # of a period: stamps are rounded to 1 ns, a period is >= 1 ms
-VERDICTS = ('accepted', 'nonfinite', 'out_of_order', 'off_grid', 'gap')
+MAX_ACCELERATION = 1.0e4  # m/s^2: 1000 g, beyond any accelerometer's full scale
+VERDICTS = ('accepted', 'nonfinite', 'out_of_range', 'out_of_order', 'off_grid', 'gap')
 
 
 class StampedOutput(NamedTuple):
@@ -82,6 +86,8 @@ class StampedDisplacement:
             x = float('nan')
         if not np.isfinite(x):
             return self._count('nonfinite'), _empty()
+        if abs(x) > MAX_ACCELERATION:
+            return self._count('out_of_range'), _empty()
         out = _empty()
         verdict = 'accepted'
         if self._last_ns is not None:

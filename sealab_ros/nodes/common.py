@@ -876,17 +876,29 @@ def sec_to_stamp(seconds):
     return Time(sec=int(sec), nanosec=int(nanosec))
 
 
-def reject_nonfinite(values, diagnostics=None, counter='rejected'):
-    """Return ``values`` as a new float array if every element is finite, else None.
+#: Magnitudes no sensor, sea or damper of these craft reaches (SI units): a finite value beyond
+#: one is refused like a NaN, since it would poison a state just as well (1000 g; 1000 rad/s;
+#: a 100 m elevation; 1000 m/s).
+IMPLAUSIBLE = {'acceleration': 1.0e4, 'angular_rate': 1.0e3, 'elevation': 1.0e2,
+               'velocity': 1.0e3}
 
-    Call it on anything from a message before it enters a state: one NaN would poison an
-    integrator or a filter for the rest of the run. A refusal is counted in ``diagnostics``.
+
+def reject_nonfinite(values, diagnostics=None, counter='rejected', bound=None):
+    """Return ``values`` as a new float array if every element is finite (and, with ``bound``,
+    a scalar or one per element, no larger in magnitude), else None.
+
+    Call it on anything from a message before it enters a state: one NaN, or one 1e300, would
+    poison an integrator or a filter for the rest of the run. A refusal is counted in
+    ``diagnostics``.
     """
     try:
         array = np.array(values, dtype=float)
     except (TypeError, ValueError):
         array = None
-    if array is None or not np.all(np.isfinite(array)):
+    bad = array is None or not np.all(np.isfinite(array))
+    if not bad and bound is not None:
+        bad = bool(np.any(np.abs(array) > np.asarray(bound, dtype=float)))
+    if bad:
         if diagnostics is not None:
             diagnostics.increment(counter)
         return None

@@ -18,10 +18,10 @@ of ``duration``) flushes the rest with the record-end treatment of the offline p
 samples of that mount after it are refused as ``out_of_order``.
 
 Refused before the filters, counted in diagnostics (``rejected`` and per reason): NaN or inf
-(``nonfinite``), stamps not after the last one (``out_of_order``), stamps less than one
-period later (``off_grid``). A ``gap`` (missing samples) ends the segment: it is flushed and a
-new one starts with fresh filter state at 0 displacement; a segment shorter than the filters'
-padding is ``dropped``.
+(``nonfinite``), a finite value beyond 1000 g (``out_of_range``), stamps not after the last
+one (``out_of_order``), stamps less than one period later (``off_grid``). A ``gap`` (missing
+samples) ends the segment: it is flushed and a new one starts with fresh filter state at 0
+displacement; a segment shorter than the filters' padding is ``dropped``.
 """
 
 from builtin_interfaces.msg import Time
@@ -38,7 +38,7 @@ from sealab_ros.nodes.common import (Diagnostics, ParamSpec, SCENARIO_PARAMETER,
                                      declare_validated_parameters, run_node)
 
 NODE_NAME = 'displacement_estimator'
-REFUSALS = ('nonfinite', 'out_of_order', 'off_grid')
+REFUSALS = ('nonfinite', 'out_of_range', 'out_of_order', 'off_grid')
 COUNTERS = ('received', 'published', 'rejected') + REFUSALS + ('gaps', 'dropped', 'segments')
 WARN_COUNTERS = ('rejected', 'gaps', 'dropped')
 

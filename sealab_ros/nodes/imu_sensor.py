@@ -7,8 +7,10 @@ at a time, to a seeded streaming ``ImuModel`` (preset ``ideal``, ``mems_16g`` or
 at the scenario's control rate) and publishes ``imu/<mount>`` with the truth's stamp, frame
 ``<mount>``, the noise covariances of the model and no orientation (orientation_covariance[0]
 = -1). The same input stream gives the same output stream: the model keeps its state and its
-random streams come from ``seed``. A truth sample with NaN or inf is counted as rejected and
-never reaches the model (it would poison its filters for the rest of the run).
+random streams come from ``seed``. A truth sample with NaN or inf, or beyond
+``common.IMPLAUSIBLE`` (1000 g, 1000 rad/s), or stamped not after the last one
+(``out_of_order``), is counted as rejected and never reaches the model (it would poison its
+filters for the rest of the run, or run them backwards in time).
 
 QoS: ``imu/<mount>`` is published reliable (depth 100), not best effort. In lockstep a lost
 sample would make a run depend on the network, and a reliable publisher still serves
@@ -24,7 +26,10 @@ from sealab_ros.nodes import topics
 from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParamSpec,
                                      SCENARIO_PARAMETER)
-from sealab_ros.nodes.common import RELIABLE_QOS, reject_nonfinite, run_node
+from sealab_ros.nodes.common import IMPLAUSIBLE, RELIABLE_QOS, reject_nonfinite, run_node
+
+#: Bounds of a truth sample: three specific forces, then three angular rates.
+TRUTH_BOUND = (IMPLAUSIBLE['acceleration'],) * 3 + (IMPLAUSIBLE['angular_rate'],) * 3
 
 NODE_NAME = 'imu_sensor'
 SEED_PER_SCENARIO_SEED = 1000  # default seed: scenario.seed * 1000 + index of the mount
@@ -70,7 +75,9 @@ class ImuSensor(SealabNode):
         self._gyro_covariance = list(covariance.angular_velocity)
         self._orientation_covariance = [NO_ORIENTATION] + [0.0] * 8
 
-        self.diagnostics = Diagnostics(self, counters=('received', 'published', 'rejected'))
+        self.diagnostics = Diagnostics(self, counters=('received', 'published', 'rejected',
+                                                       'out_of_order'))
+        self._last_stamp_ns = None
         for key, value in (('mount', self.mount), ('preset', self.preset),
                            ('seed', str(self.seed))):
             self.diagnostics.set_value(key, value)
@@ -84,12 +91,25 @@ class ImuSensor(SealabNode):
 
     def _on_truth(self, msg):
         self.diagnostics.increment('received')
+        stamp_ns = topics.stamp_ns(msg.header.stamp)
+        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+            # The IMU's filters run sample after sample: a repeated or older stamp is refused.
+            self.diagnostics.increment('rejected')
+            self.diagnostics.increment('out_of_order')
+            self.get_logger().warning(
+                f'{self.mount}: truth sample at {stamp_ns * 1e-9:.6f} s not after the last '
+                f'({self._last_stamp_ns * 1e-9:.6f} s) rejected', throttle_duration_sec=5.0)
+            return
         a, w = msg.linear_acceleration, msg.angular_velocity
-        values = reject_nonfinite((a.x, a.y, a.z, w.x, w.y, w.z), self.diagnostics)
+        values = reject_nonfinite((a.x, a.y, a.z, w.x, w.y, w.z), self.diagnostics,
+                                  bound=TRUTH_BOUND)
         if values is None:
             self.get_logger().warning(
-                f'{self.mount}: truth sample with NaN or inf rejected', throttle_duration_sec=5.0)
+                f'{self.mount}: truth sample with NaN, inf or a value beyond '
+                f'{IMPLAUSIBLE["acceleration"]:g} m/s^2 / {IMPLAUSIBLE["angular_rate"]:g} '
+                'rad/s rejected', throttle_duration_sec=5.0)
             return
+        self._last_stamp_ns = stamp_ns
         reading = self.model.step(values[:3], values[3:])
         if reading is None:  # only when decimating, which this node never does
             return

@@ -34,6 +34,7 @@ from sensor_msgs.msg import JointState
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from sealab_ros.nodes.common import IMPLAUSIBLE
 from sealab_ros.nodes.common import RELIABLE_QOS, SENSOR_QOS  # noqa: F401 (re-exported)
 
 CLOCK = 'clock'
@@ -110,7 +111,9 @@ def wave_block_message(t, elevation, elevation_rate):
 
 
 def parse_wave_block(msg, n_probes):
-    """(t, eta, rate) arrays from a wave block, or raise ValueError on a malformed one."""
+    """(t, eta, rate) arrays from a wave block, or raise ValueError on a malformed one: a
+    layout that does not fit, NaN or inf, times not >= 0 and increasing, or a sea beyond
+    common.IMPLAUSIBLE (100 m, 1000 m/s)."""
     dims = msg.layout.dim
     width = 1 + 2 * n_probes
     if len(dims) != 2 or dims[1].size != width or dims[0].size * width != len(msg.data):
@@ -119,7 +122,14 @@ def parse_wave_block(msg, n_probes):
     rows = np.asarray(msg.data, float).reshape(dims[0].size, width)
     if not np.all(np.isfinite(rows)):
         raise ValueError('wave block holds NaN or inf')
-    return rows[:, 0], rows[:, 1:1 + n_probes], rows[:, 1 + n_probes:]
+    t, eta, rate = rows[:, 0], rows[:, 1:1 + n_probes], rows[:, 1 + n_probes:]
+    if t.size and (t[0] < 0.0 or np.any(np.diff(t) <= 0.0)):
+        raise ValueError(f'wave block times {t[0]:g} .. {t[-1]:g} s must be >= 0 and increasing')
+    if np.any(np.abs(eta) > IMPLAUSIBLE['elevation']) \
+            or np.any(np.abs(rate) > IMPLAUSIBLE['velocity']):
+        raise ValueError(f'wave block elevation beyond {IMPLAUSIBLE["elevation"]:g} m or its '
+                         f'rate beyond {IMPLAUSIBLE["velocity"]:g} m/s')
+    return t, eta, rate
 
 
 def quaternion_from_roll_pitch(roll, pitch):
