@@ -572,6 +572,10 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
             proc, peer, imu_pub, stroke_pub, command_pub, collected):
         odoms, suspensions = collected['estimate/odom'], collected['estimate/suspension']
         command_pub.publish(joint_state(to_time(0), SUSPENSIONS, effort=command))
+        # Commands the plant refuses (a NaN, a damper it does not have): refused here too, so
+        # the dampers' model keeps the one above (the estimates below match it to 1e-12).
+        command_pub.publish(joint_state(to_time(0), SUSPENSIONS, effort=[math.nan, 300.0]))
+        command_pub.publish(joint_state(to_time(0), ['nothing'], effort=[1.0]))
         time.sleep(0.5)  # the command is in force before the first stamp
         for (stamp, group), answered in zip(groups, answered_after):
             for name, value in group:
@@ -618,7 +622,8 @@ def test_state_estimator_node_state_filter(tmp_path, monkeypatch):
         assert status is not None, f'no final diagnostics; {peer.statuses}'
         values = status[3]
         assert values['filter'] == 'state'
-        assert int(values['rejected']) == 2          # the NaN reading, the bad stroke
+        # The NaN reading, the bad stroke and the two refused commands.
+        assert int(values['rejected']) == 4
         assert int(values['predict_only']) == offline.counts['predict_only'] == 3
         assert int(values['dropped']) == 1           # the lost platform IMU message
         assert values['saturated_readings'] == values['imu_out_of_range'] == '0'
@@ -833,20 +838,24 @@ def test_damper_controller_skyhook_on_off(tmp_path, monkeypatch):
         # A NaN estimate: refused, and its stamp answered with the fallback (passive).
         p = len(cases)
         assert rig.send(p * PERIOD_NS, math.nan, [0.02], [0.1]) == [C_NOMINAL, C_NOMINAL]
+        # Finite but implausible (a 1e300 m/s heave rate, a 1e300 m/s stroke rate): the same.
+        assert rig.send((p + 1) * PERIOD_NS, 1e300, [0.02], [0.1]) == [C_NOMINAL, C_NOMINAL]
+        assert rig.send((p + 2) * PERIOD_NS, 0.3, [0.02], [1e300]) == [C_NOMINAL, C_NOMINAL]
+        p += 2
         # An old stamp and a duplicate get no answer; the next stamp does.
         rig.send(2 * PERIOD_NS, 0.3, [0.02], [0.2], wait=False)
         rig.send(p * PERIOD_NS, 0.3, [0.02], [0.2], wait=False)
         assert rig.send((p + 1) * PERIOD_NS, 0.3, [0.02], [0.2]) == [C_MAX, C_MAX]
         stamps = [stamp for stamp, _ in rig.answers()]
         assert stamps == [q * PERIOD_NS for q in range(p + 2)]
-        # Counted: the NaN (rejected, its stamp answered by the fallback) and the four halves
-        # of stamps already answered (duplicates).
+        # Counted: the three unusable inputs (rejected, their stamps answered by the fallback)
+        # and the four halves of stamps already answered (duplicates).
         status = peer.wait_status('damper_controller', 0.0,
                                   lambda s: int(s[2]['received']) == 2 * (p + 4))
         assert status, peer.statuses
         values = status[3]
         assert (int(values['fallback']), int(values['rejected']), int(values['duplicates'])) \
-            == (1, 5, 4)
+            == (3, 7, 4)
 
 
 @pytest.mark.ros
@@ -981,6 +990,16 @@ def test_damper_controller_lockstep_fallback_answers_each_sim_stamp_once(tmp_pat
             clock_pub.publish(Clock(clock=to_time(t3)))
             time.sleep(0.02)
         assert rig.send(t3, -0.3, [0.02], [0.2]) == [C_MIN, C_MIN]
+        # A pair stamped 100 s ahead of the clock: refused ('future'), never answered, and the
+        # next stamp is the law's, with no restart.
+        sent = time.monotonic()
+        rig.send(t3 + 100 * 1_000_000_000, 0.3, [0.02], [0.2], wait=False)
+        assert peer.wait_status('damper_controller', sent,
+                                lambda s: s[2].get('future') == '2'), peer.statuses
+        t4 = t3 + PERIOD_NS
+        assert rig.send(t4, 0.3, [0.02], [0.2]) == [C_MAX, C_MAX]
+        status = peer.wait_status('damper_controller', time.monotonic(), lambda s: True)
+        assert status[3]['restarts'] == '0', status
         per_stamp = Counter(stamp_of(msg) for _, msg in rig.commands)
         assert max(per_stamp.values()) == 1, per_stamp
-        assert {t0, t1, t2, t3} <= set(per_stamp)
+        assert {t0, t1, t2, t3, t4} == set(per_stamp)

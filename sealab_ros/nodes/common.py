@@ -878,9 +878,9 @@ def sec_to_stamp(seconds):
 
 #: Magnitudes no sensor, sea or damper of these craft reaches (SI units): a finite value beyond
 #: one is refused like a NaN, since it would poison a state just as well (1000 g; 1000 rad/s;
-#: a 100 m elevation; 1000 m/s).
+#: a 100 m elevation or stroke; 1000 m/s).
 IMPLAUSIBLE = {'acceleration': 1.0e4, 'angular_rate': 1.0e3, 'elevation': 1.0e2,
-               'velocity': 1.0e3}
+               'displacement': 1.0e2, 'velocity': 1.0e3}
 
 
 def reject_nonfinite(values, diagnostics=None, counter='rejected', bound=None):

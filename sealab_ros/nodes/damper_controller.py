@@ -38,6 +38,9 @@ damping coefficient in N s/m, header.stamp = the stamp answered), exactly once p
 * a complete pair answers its stamp at once; older incomplete pairs are then given up
   ('dropped'); a pair with an input that is not usable (NaN, a suspension missing; counted
   'rejected') is answered with ``fallback_damping`` ('fallback');
+* a value that is finite but beyond ``common.IMPLAUSIBLE`` (a 100 m stroke, 1000 m/s) is not
+  usable either ('rejected'); a stamp more than 1 s ahead of the simulated clock is refused
+  ('future');
 * a stamp already answered (or older) is refused ('out_of_order', 'duplicates'), except that
   stamp 0 again, or a jump back of more than 1 s, is a new run: the controller starts again
   ('restarts');
@@ -69,9 +72,9 @@ from sealab_ros.core.errors import InputError
 from sealab_ros.nodes import topics
 from sealab_ros.nodes.common import SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, declare_validated_parameters, Diagnostics,
-                                     ParameterError, ParamSpec, RELIABLE_QOS, run_node,
-                                     STANDARD_COUNTERS, WARN_COUNTERS,
-                                     load_node_scenario)
+                                     IMPLAUSIBLE, ParameterError, ParamSpec, RELIABLE_QOS,
+                                     reject_nonfinite, run_node, STANDARD_COUNTERS,
+                                     WARN_COUNTERS, load_node_scenario)
 
 NODE_NAME = 'damper_controller'
 SOURCES = ('estimate', 'truth')
@@ -84,7 +87,9 @@ STAMP_HISTORY = 1000
 ODOM, SUSPENSION = 'odom', 'suspension'
 INVALID = object()  # an input half that arrived for its stamp but cannot be used
 COUNTERS = STANDARD_COUNTERS + ('fallback', 'stale', 'out_of_order', 'duplicates', 'restarts',
-                                'superseded')
+                                'superseded', 'future')
+#: Bounds of the cabin odometry's heave rate and roll/pitch rates (common.IMPLAUSIBLE).
+ODOM_BOUND = (IMPLAUSIBLE['velocity'], IMPLAUSIBLE['angular_rate'], IMPLAUSIBLE['angular_rate'])
 
 
 def law_spec(law, law_params, model, source='law_params'):
@@ -272,7 +277,7 @@ class DamperController(SealabNode):
         t = msg.twist.twist
         values = (t.linear.z, t.angular.x, t.angular.y)
         value = INVALID
-        if all(math.isfinite(v) for v in values):
+        if reject_nonfinite(values, bound=ODOM_BOUND) is not None:
             v_z, p, q = values
             # Both sources: the state filter estimates the cabin's roll/pitch rates too (the
             # heave filter publishes zeros there, and then this is its heave rate).
@@ -293,9 +298,10 @@ class DamperController(SealabNode):
             return INVALID
         first = min(known.values())
         rows = [known.get(n, first) for n in self.names]
-        stroke = np.array([msg.position[i] for i in rows], float)
-        rate = np.array([msg.velocity[i] for i in rows], float)
-        if not (np.all(np.isfinite(stroke)) and np.all(np.isfinite(rate))):
+        stroke = reject_nonfinite([msg.position[i] for i in rows],
+                                  bound=IMPLAUSIBLE['displacement'])
+        rate = reject_nonfinite([msg.velocity[i] for i in rows], bound=IMPLAUSIBLE['velocity'])
+        if stroke is None or rate is None:
             return INVALID
         return stroke, rate
 
@@ -303,6 +309,12 @@ class DamperController(SealabNode):
         if value is INVALID:
             self.diagnostics.increment('rejected')
         stamp_ns = topics.stamp_ns(stamp)
+        if self._clock_ns is not None and stamp_ns - self._clock_ns > RESTART_JUMP_NS:
+            # Ahead of the simulated clock by more than a restart's jump: a stamp from nowhere
+            # (answering it would stamp a command in the future and restart the next input).
+            self.diagnostics.increment('future')
+            self.diagnostics.increment('rejected')
+            return
         if stamp_ns in self._fallback_set:
             self.diagnostics.increment('superseded')
             self._input_seen()

@@ -327,8 +327,19 @@ class StateEstimator(SealabNode):
         on_damping_grid``), whose matrices it caches: exact per value, F and Q (van Loan) were
         rebuilt every period, which starved the real-time graph (the estimator's reports 1 s
         late after a kill)."""
-        c = self._per_suspension(list(msg.name), list(msg.effort))
-        self.commanded = np.where(np.isfinite(c), c, self.commanded)
+        self.diagnostics.increment('received')
+        names, effort = list(msg.name), list(msg.effort)
+        if names != list(self.model.suspension_names) or len(effort) != len(names) \
+                or reject_nonfinite(effort) is None:
+            # Exactly what the plant refuses (vessel_plant._on_command): its dampers then keep
+            # the last command, and so does this model of them; the rest both clip alike.
+            self.diagnostics.increment('rejected')
+            self.get_logger().warning(
+                f'damper command names {names} effort {effort} refused, as the plant refuses '
+                f'it: expected {list(self.model.suspension_names)} with finite values',
+                throttle_duration_sec=5.0)
+            return
+        self.commanded = np.asarray(effort, float)
         self.command_damping = self.damper.update(self.commanded, self.period)
 
     def _per_suspension(self, names, values):
