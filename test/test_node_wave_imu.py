@@ -418,6 +418,11 @@ REFUSED = [
      "'pontoon_right_imu'"),
     ('imu_sensor', ['mount:=platform_imu', 'preset:=perfect'], 'parameter preset'),
     ('wave_generator', ['lead_periods:=0'], 'parameter lead_periods = 0'),
+    ('displacement_estimator', ["mounts:=['pontoon_left_imu', 'pontoon_right_imu']",
+                                "names:=['', 'right']"],
+     'parameter names = '),
+    ('displacement_estimator', ['lowpass_hz:=1000000000.0'],
+     'displacement_estimator: parameter lowpass_hz = 1000000000.0: '),
 ]
 
 
@@ -434,4 +439,7 @@ def test_bad_parameter_exits_2_with_one_line(processes, place, tmp_path, node, p
 def test_unknown_scenario_exits_2(processes, place, tmp_path):
     process = start(processes, place, tmp_path, 'wave_generator', 'scenario:=no_such_sea')
     assert process.wait(EXIT_TIMEOUT) == 2
-    assert 'no such scenario file' in process.text('err')
+    err = process.text('err')
+    # Named as the node's parameter, with the file it looked for.
+    assert "wave_generator: parameter scenario = 'no_such_sea': no such scenario file (" in err, \
+        err

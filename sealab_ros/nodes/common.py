@@ -912,8 +912,24 @@ SCENARIO_PARAMETER = ParamSpec('scenario', None, 'string',
 
 def load_node_scenario(node):
     """Declare the ``scenario`` parameter on ``node`` and return (scenario, its model)."""
-    from sealab_ros.core.scenario import load_scenario
     name = declare_validated_parameters(node, [SCENARIO_PARAMETER], warn_unknown=False)[
         'scenario']
-    scenario = load_scenario(name)
+    scenario = node_scenario(node, name)
     return scenario, scenario.model()
+
+
+def node_scenario(node, name):
+    """The Scenario of ``node``'s ``scenario`` parameter; a missing or empty one is refused
+    as that parameter of that node (a bad file's own fields name the file)."""
+    from sealab_ros.core.scenario import load_scenario
+    where = f'node {node.get_fully_qualified_name()}'
+    if not str(name).strip():
+        raise InputError(where, 'parameter scenario', name,
+                         'must be a scenario name in config/scenarios or a YAML path')
+    try:
+        return load_scenario(name)
+    except InputError as error:
+        if error.field != 'file':
+            raise
+        raise InputError(where, 'parameter scenario', name,
+                         f'{error.allowed} ({error.source})') from None

@@ -31,9 +31,8 @@ from sensor_msgs.msg import Imu, JointState
 from sealab_ros.core import displacement as dp
 from sealab_ros.core.displacement_stream import StampedDisplacement
 from sealab_ros.core.errors import InputError
-from sealab_ros.core.scenario import load_scenario
 from sealab_ros.nodes import topics
-from sealab_ros.nodes.common import SealabNode
+from sealab_ros.nodes.common import node_scenario, SealabNode
 from sealab_ros.nodes.common import (Diagnostics, ParamSpec, SCENARIO_PARAMETER,
                                      declare_validated_parameters, run_node)
 
@@ -57,7 +56,7 @@ class DisplacementEstimator(SealabNode):
     def __init__(self):
         super().__init__(NODE_NAME)
         p = declare_validated_parameters(self, [SCENARIO_PARAMETER], warn_unknown=False)
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(self, p['scenario'])
         model = scenario.model()
         mounts = default_mounts(scenario, model)
         if not mounts:
@@ -95,14 +94,22 @@ class DisplacementEstimator(SealabNode):
                       low=0.0, high=86400.0, unit='s'),
         ]))
         self.names = list(p['names'])
-        if len(self.names) != len(mounts) or len(set(self.names)) != len(self.names):
-            raise InputError(f'node {self.get_fully_qualified_name()}', 'parameter names',
-                             self.names, f'must be {len(mounts)} distinct names, one per mount')
+        where = f'node {self.get_fully_qualified_name()}'
+        if len(self.names) != len(mounts) or len(set(self.names)) != len(self.names) \
+                or not all(n.strip() for n in self.names):
+            raise InputError(where, 'parameter names', self.names,
+                             f'must be {len(mounts)} distinct non-empty names, one per mount')
         fs = p['sample_rate']
-        # The core checks cut-offs against Nyquist, hop against window (InputError: exit 2).
-        self.streams = {m: StampedDisplacement(
-            fs, window_s=p['window_s'], hop_s=p['hop_s'], lowpass_hz=p['lowpass_hz'],
-            highpass_hz=p['highpass_hz'], order=p['order']) for m in mounts}
+        # The core checks cut-offs against Nyquist, hop against window (InputError: exit 2),
+        # reported as this node's parameters.
+        try:
+            self.streams = {m: StampedDisplacement(
+                fs, window_s=p['window_s'], hop_s=p['hop_s'], lowpass_hz=p['lowpass_hz'],
+                highpass_hz=p['highpass_hz'], order=p['order']) for m in mounts}
+        except InputError as error:
+            raise InputError(where, f'parameter {error.field}', error.value,
+                             f'{error.allowed} (with sample_rate {fs:g} Hz, window_s '
+                             f'{p["window_s"]:g} s, hop_s {p["hop_s"]:g} s)') from None
         first = self.streams[mounts[0]]
         self.latency_s = first.latency_s
         duration = p['duration'] or scenario.duration

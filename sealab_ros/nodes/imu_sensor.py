@@ -21,9 +21,9 @@ from sensor_msgs.msg import Imu
 
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.imu_model import imu_covariance, ImuModel
-from sealab_ros.core.scenario import IMU_PRESETS, load_scenario
+from sealab_ros.core.scenario import IMU_PRESETS
 from sealab_ros.nodes import topics
-from sealab_ros.nodes.common import SealabNode
+from sealab_ros.nodes.common import node_scenario, SealabNode
 from sealab_ros.nodes.common import (declare_validated_parameters, Diagnostics, ParamSpec,
                                      SCENARIO_PARAMETER)
 from sealab_ros.nodes.common import IMPLAUSIBLE, RELIABLE_QOS, reject_nonfinite, run_node
@@ -48,7 +48,7 @@ class ImuSensor(SealabNode):
     def __init__(self):
         super().__init__(NODE_NAME)
         p = declare_validated_parameters(self, [SCENARIO_PARAMETER], warn_unknown=False)
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(self, p['scenario'])
         model = scenario.model()
         mounts = tuple(model.mount_names)
         if not mounts:

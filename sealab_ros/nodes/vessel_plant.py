@@ -51,10 +51,10 @@ from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
 from sealab_ros.core.integrators import Integrator
 from sealab_ros.core.measured_in import drive_block
-from sealab_ros.core.scenario import TIME_MODES, load_scenario
+from sealab_ros.core.scenario import TIME_MODES
 from sealab_ros.core.simulate import mount_reading, snapshot
 from sealab_ros.nodes import topics
-from sealab_ros.nodes.common import SealabNode, StallWatcher
+from sealab_ros.nodes.common import node_scenario, SealabNode, StallWatcher
 from sealab_ros.nodes.common import (CLOCK_QOS, Diagnostics, ParamSpec, RELIABLE_QOS,
                                      declare_validated_parameters, run_node, wake_executor,
                                      WARN_COUNTERS)
@@ -113,7 +113,7 @@ class VesselPlant(SealabNode):
     def __init__(self):
         super().__init__('vessel_plant')
         p = declare_validated_parameters(self, PARAMS)
-        self.scenario = load_scenario(p['scenario'])
+        self.scenario = node_scenario(self, p['scenario'])
         self.model = self.scenario.model()
         self.mode = p['time_mode'] or self.scenario.time_mode
         self.rtf = p['real_time_factor'] if self.mode == 'sim' else 1.0
@@ -485,6 +485,9 @@ class VesselPlant(SealabNode):
         final.clock = topics.to_stamp(self.n_periods * self.period)
         self.pub_clock.publish(final)
         self._report(time.monotonic() - wall0)
+        if self._stall is not None:     # the loop is over: the delivery wait is no stall
+            self._stall.close()
+            self._stall = None
         self._wait_for_delivery()
         return 0
 

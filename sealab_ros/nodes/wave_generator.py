@@ -35,9 +35,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from sealab_ros.core.errors import InputError
-from sealab_ros.core.scenario import startup_ramp, load_scenario, sea_record, TIME_MODES
+from sealab_ros.core.scenario import startup_ramp, sea_record, TIME_MODES
 from sealab_ros.nodes import topics
-from sealab_ros.nodes.common import SealabNode
+from sealab_ros.nodes.common import node_scenario, SealabNode
 from sealab_ros.nodes.common import (CLOCK_QOS, declare_validated_parameters, Diagnostics,
                                      SCENARIO_PARAMETER)
 from sealab_ros.nodes.common import ParamSpec, run_node, SENSOR_QOS
@@ -89,7 +89,7 @@ class WaveGenerator(SealabNode):
     def __init__(self):
         super().__init__(NODE_NAME)
         p = declare_validated_parameters(self, [SCENARIO_PARAMETER], warn_unknown=False)
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(self, p['scenario'])
         model = scenario.model()
         p.update(declare_validated_parameters(self, parameters(scenario)))
         self.mode = p['time_mode'] or scenario.time_mode
