@@ -48,11 +48,10 @@ def _check_options(args):
 
 
 def run_sweep_command(args):
-    from sealab_ros.cli_options import check_duration, output_folder
+    from sealab_ros.cli_options import output_folder
     from sealab_ros.core import batch
     from sealab_ros.core.errors import InputError
     _check_options(args)
-    check_duration(args.duration)
     sweep = batch.load_sweep(args.sweep, overrides={'realisations': args.realisations,
                                                     'duration': args.duration})
     if args.optimise and not sweep.optimise:

@@ -1,4 +1,5 @@
 """One error type for every refused input, with a message a user can act on."""
+import functools
 
 
 class InputError(ValueError):
@@ -56,8 +57,10 @@ def require_known_fields(source, mapping, allowed, prefix=''):
                              f'unknown field; allowed: {", ".join(sorted(allowed))}')
 
 
+@functools.lru_cache(maxsize=None)
 def _unique_key_loader():
-    """A yaml SafeLoader that refuses a mapping key given twice (safe_load keeps the last)."""
+    """A yaml SafeLoader that refuses a mapping key given twice (safe_load keeps the last);
+    built once."""
     import yaml
 
     class UniqueKeyLoader(yaml.SafeLoader):

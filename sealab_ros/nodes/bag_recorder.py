@@ -40,7 +40,7 @@ from rclpy.signals import SignalHandlerOptions
 from sealab_ros.bag import msgdefs
 from sealab_ros.bag.writer import (BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE, MAX_CHUNK_SIZE,
                                    MIN_CHUNK_SIZE)
-from sealab_ros.core.errors import InputError
+from sealab_ros.core.errors import InputError, read_yaml_file
 from sealab_ros.nodes.common import dump_stacks_on_signal, SealabNode
 
 NODE_NAME = 'bag_recorder'
@@ -217,12 +217,9 @@ class BagRecorder(SealabNode):
             info['scenario'] = p['scenario']
         if p['scenario_file']:
             info['scenario_file'] = p['scenario_file']
-            try:
-                with open(p['scenario_file'], encoding='utf-8') as f:
-                    info.setdefault('scenario', f.read())
-            except UnicodeDecodeError:
-                raise InputError(NODE_NAME, 'scenario_file', p['scenario_file'],
-                                 'must be a UTF-8 text file (a scenario YAML)') from None
+            # Read as every scenario file is read: text, valid YAML (InputError otherwise).
+            _, text = read_yaml_file(p['scenario_file'], p['scenario_file'], 'scenario file')
+            info.setdefault('scenario', text)
         merged = {}
         for path in p['params_files'] or []:
             with open(path, encoding='utf-8') as f:
