@@ -70,30 +70,43 @@ def consistency_run(vessel):
 
 
 def figures(vessel):
-    """NEES and NIS averaged over every step after SETTLE, against the two-sided 95 % bounds
-    for the number of independent samples in each series (its integrated autocorrelation
-    time: sf.independent_samples), and the heave errors."""
+    """A single run's NEES and NIS after SETTLE against their two-sided 95 % bounds, and the
+    heave errors.
+
+    The motion states' NEES (q, q') and the NIS are time averages: their bound counts the
+    independent samples in each series (its integrated autocorrelation time,
+    sf.independent_samples). The biases' and sensor-error terms' errors are (nearly) constant
+    over a run: one chi-square draw per run, which a time average cannot multiply (it holds
+    that draw in its mean, which the autocorrelation time removes). Their NEES is judged as
+    one sample of its dimension: the bound of one draw, which covers their time average (no
+    wider than one draw) at 95 % or more. The ensemble test checks them over independent
+    draws."""
     model, result, out = consistency_run(vessel)
     sel = result.t >= SETTLE
     nees, nis = out.nees[sel], out.nis[sel]
-    dim_x, dim_z = len(out.checked), float(out.nis_dim[sel].mean())
-    n_nees, n_nis = sf.independent_samples(nees), sf.independent_samples(nis)
+    motion, sensor = out.nees_motion[sel], out.nees_sensor[sel]
+    dim_z = float(out.nis_dim[sel].mean())
+    n_motion, n_nis = sf.independent_samples(motion), sf.independent_samples(nis)
     cabin = model.dof_index(model.spec.cabin + '.heave')
     heave_err = out.rms_error(cabin, SETTLE)
     rate_err = out.rms_error(model.n + cabin, SETTLE)
     heave_rms = float(np.sqrt(np.mean(result.q[sel, cabin] ** 2)))
     rate_rms = float(np.sqrt(np.mean(result.v[sel, cabin] ** 2)))
-    nees_bounds = sf.chi2_bounds(dim_x, n_nees)
+    motion_bounds = sf.chi2_bounds(out.motion_dim, n_motion)
+    sensor_bounds = sf.chi2_bounds(out.sensor_dim, 1)
     nis_bounds = sf.chi2_bounds(dim_z, n_nis)
-    print(f'\n{vessel} ({result.solver}, {DURATION - SETTLE:g} s): NEES {nees.mean():.2f} in '
-          f'{np.round(nees_bounds, 2)} (dim {dim_x}, {n_nees} independent of {len(nees)}), '
-          f'NIS {nis.mean():.2f} in {np.round(nis_bounds, 2)} (dim {dim_z:.1f}, {n_nis} '
-          f'independent); cabin heave rms error {heave_err * 1e3:.2f} mm of '
-          f'{heave_rms * 1e3:.1f} mm, heave rate {rate_err * 1e3:.2f} mm/s of '
-          f'{rate_rms * 1e3:.1f} mm/s')
-    return dict(nees=float(nees.mean()), nis=float(nis.mean()), nees_bounds=nees_bounds,
-                nis_bounds=nis_bounds, heave_err=heave_err, heave_rms=heave_rms,
-                rate_err=rate_err, rate_rms=rate_rms)
+    print(f'\n{vessel} ({result.solver}, {DURATION - SETTLE:g} s): NEES {nees.mean():.2f} '
+          f'(dim {len(out.checked)}): motion {motion.mean():.2f} in '
+          f'{np.round(motion_bounds, 2)} (dim {out.motion_dim}, {n_motion} independent of '
+          f'{len(motion)}), sensor errors {sensor.mean():.2f} in {np.round(sensor_bounds, 2)} '
+          f'(dim {out.sensor_dim}, one draw); NIS {nis.mean():.2f} in '
+          f'{np.round(nis_bounds, 2)} (dim {dim_z:.1f}, {n_nis} independent); cabin heave rms '
+          f'error {heave_err * 1e3:.2f} mm of {heave_rms * 1e3:.1f} mm, heave rate '
+          f'{rate_err * 1e3:.2f} mm/s of {rate_rms * 1e3:.1f} mm/s')
+    return dict(nees=float(nees.mean()), motion_nees=float(motion.mean()),
+                motion_bounds=motion_bounds, sensor_nees=float(sensor.mean()),
+                sensor_bounds=sensor_bounds, nis=float(nis.mean()), nis_bounds=nis_bounds,
+                heave_err=heave_err, heave_rms=heave_rms, rate_err=rate_err, rate_rms=rate_rms)
 
 
 def test_block_van_loan_is_van_loan_on_the_whole():
@@ -185,30 +198,27 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
 # Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
 # they document the gap and fail loudly if the filter starts to meet it.
 NEES_STATUS = {
-    'wamv16': 'NEES 61.6 above [44.6, 51.6] (30 independent): optimistic (the uncut sea read '
-              '44.8, inside, with the NIS at 9.4 of 15 and twice the heave error)',
-    'sealab_three_wing': 'NEES 27.3 above [16.1, 24.3] (31.1 with the clipped skid readings '
-                         'fused as linear): the skids leave the water; the linear filter '
+    'sealab_three_wing': 'motion NEES 16.4 above [6.7, 9.4] (34 independent; sensor errors 6.6 '
+                         'inside [4.4, 23.3]): the skids leave the water; the linear filter '
                          'cannot follow and the drift and sensor-error states absorb the '
                          'contact forces',
 }
 NIS_STATUS = {
-    'fridsma_cabin': 'NIS 7.51 below [7.90, 8.10] (6251 independent): the IMU noise, '
+    'fridsma_cabin': 'NIS 7.39 below [7.88, 8.12] (4108 independent): the IMU noise, '
                      'coloured by its anti-alias filter (lag-1 correlation 0.58 at the '
                      'filter rate), taken as white: the estimate keeps part of each '
                      "sample's noise and the next prediction then cancels part of the "
                      'next, most on the z channels (hull z y^2/S 0.77, cabin z 0.87); '
                      "antialias_noise='state' carries it (docs/estimator.md)",
-    'rescue_catamaran': 'NIS 6.74 below [6.89, 7.11] (4312 independent): the coloured IMU '
+    'rescue_catamaran': 'NIS 6.52 below [6.88, 7.12] (3916 independent): the coloured IMU '
                         'noise, as on fridsma_cabin (platform z y^2/S 0.75: its prediction '
                         'error is as large as S - R says, but correlates -0.28 with the '
                         "reading's noise)",
-    'wamv16': 'NIS 14.56 below [14.88, 15.12] (7428 independent): the z accelerometers read '
-              '0.82 (pontoons) and 0.90 (tray) of their predicted variance, the other rows '
-              '0.93-1.04, as the rescue platform z reads 0.75 (uncut, the sea\'s short-wave '
-              'roughness at the point probes made the NIS 9.42, the z innovations 3-16 times '
-              'smaller than predicted)',
-    'sealab_three_wing': 'NIS 3.46 below [6.51, 6.69] (dim 6.6: clipped readings censored): '
+    'wamv16': 'NIS 14.03 below [14.85, 15.16] (4820 independent): the z accelerometers read '
+              'below their predicted variance, as the rescue platform z does (uncut, the '
+              "sea's short-wave roughness at the point probes made the NIS 9.42, the z "
+              'innovations 3-16 times smaller than predicted)',
+    'sealab_three_wing': 'NIS 3.06 below [6.52, 6.68] (dim 6.6: clipped readings censored): '
                          'contacts lifting off (not linear); '
                          'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
                          'the spectral one)',
@@ -220,7 +230,8 @@ def test_nees_within_95_percent_bounds(vessel, request):
     if vessel in NEES_STATUS:
         request.applymarker(pytest.mark.xfail(strict=True, reason=NEES_STATUS[vessel]))
     f = figures(vessel)
-    assert f['nees_bounds'][0] <= f['nees'] <= f['nees_bounds'][1]
+    assert f['motion_bounds'][0] <= f['motion_nees'] <= f['motion_bounds'][1], 'motion'
+    assert f['sensor_bounds'][0] <= f['sensor_nees'] <= f['sensor_bounds'][1], 'sensor errors'
 
 
 @pytest.mark.parametrize('vessel', sorted(CASES))
@@ -244,8 +255,6 @@ ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf',
                    'wamv16': 'kf'}
 ENSEMBLE_STATUS = {
-    'wamv16': 'KF ensemble (8 x 30 s, Hs 0.15 m): NEES 56.0 (dim 48), 40.1 % of steps in its '
-              'band (optimistic); NIS 14.64 (dim 15), 95.4 % in band',
     'sealab_three_wing': 'UKF ensemble (8 x 30 s, told of the start-up ramp as the node '
                          'tells it): NEES 60.5 (dim 20), 0 % of steps in its band (88 not told '
                          'of the ramp, when the hull accelerometer biases were learnt wrong in '
@@ -475,11 +484,17 @@ def test_the_model_takes_the_damping_on_its_grid_and_caches_its_matrices():
         sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, damping_levels=-1)
 
 
-def test_misalignments_are_estimated_and_scale_factors_considered():
-    """By default the cross-axis terms are EKF states and converge to the IMU's own draw; the
-    scale factors are consider states (never corrected, their prior carried)."""
-    model, result, out = consistency_run('rescue_catamaran')
-    filt = out.filter
+def test_sensor_errors_are_considered_and_misalignments_can_be_estimated():
+    """By default every sensor-error term is a consider state (never corrected, its prior
+    carried). With 'estimate_misalignment' the cross-axis terms are EKF states and converge to
+    the IMU's own draw; the scale factors stay considered."""
+    default = consistency_run('rescue_catamaran')[2].filter
+    np.testing.assert_array_equal(default.considered_states, default._term_col)
+    assert np.all(default.kf.x[default._term_col] == 0.0)
+    scenario, sea = CASES['rescue_catamaran']
+    sc, model, result, filt, sensors = setup(scenario, sea,
+                                             sensor_error_update='estimate_misalignment')
+    out = sf.run_filter_offline(filt, result, sensors)
     terms = filt.accel_sensor_terms + filt.gyro_sensor_terms
     cols = filt._term_col
     considered = set(filt.considered_states.tolist())
@@ -497,7 +512,8 @@ def test_misalignments_are_estimated_and_scale_factors_considered():
             print(f'\n{label} (std {std[k]:.4f} of prior {prior[k]:.4f})')
             assert std[k] < 0.2 * prior[k], label
             assert abs(estimate[k] - truth[k]) < 3.0 * std[k] + 1e-4, label
-    for mode, expected in (('consider', set(cols.tolist())), ('estimate', set())):
+    for mode, expected in (('consider', set(cols.tolist())), ('estimate', set()),
+                           ('estimate_misalignment', considered)):
         other = sf.StateFilter(model, filt.dt, filt.sea_force_std, filt.wave_frequency,
                                mounts=filt.mounts, sensor_error_update=mode)
         assert set(other.considered_states.tolist()) == expected
@@ -1498,3 +1514,28 @@ def test_the_linear_filter_takes_the_imu_filters_as_states_under_a_semi_active_l
     assert nis < dim_z
     assert expansion > 3 * dim_z
     assert rate_error < expansion_error
+
+
+def test_independent_samples_follow_the_autocorrelation_time():
+    """sf.independent_samples is N / tau with Geyer's initial positive sequence: on the
+    squares of an AR(1) series (a NEES-like series, tau = (1 + phi^2) / (1 - phi^2)) it gives
+    N / tau back on average over series 200 tau long; a constant series is one sample (it
+    drew its value once), and a series too short or not finite is refused."""
+    rng = np.random.default_rng(11)
+    n, reps = 20000, 60
+    for phi in (0.0, 0.9, 0.99):
+        tau = (1.0 + phi ** 2) / (1.0 - phi ** 2)
+        e = rng.standard_normal((reps, n))
+        x = np.empty_like(e)
+        x[:, 0] = e[:, 0]
+        for k in range(1, n):
+            x[:, k] = phi * x[:, k - 1] + math.sqrt(1.0 - phi ** 2) * e[:, k]
+        counts = np.array([sf.independent_samples(r ** 2) for r in x])
+        ratio = float(np.mean(counts)) / (n / tau)
+        print(f'\nphi {phi}: N / tau {n / tau:.0f}, estimated {np.mean(counts):.0f} '
+              f'({ratio:.2f})')
+        assert 0.8 < ratio < 1.25, phi
+    assert sf.independent_samples(np.full(500, 3.0)) == 1
+    for bad in ([1.0], [1.0, math.nan, 2.0], np.ones((3, 3))):
+        with pytest.raises(InputError, match='series'):
+            sf.independent_samples(bad)

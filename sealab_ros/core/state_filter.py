@@ -75,14 +75,15 @@ for the axes that see motion are states (random constants, prior std the preset'
 IMU reads ``T_az g`` as bias). The reading is bilinear in (T, x): each update linearises it at
 the prediction (an EKF step through ``filterpy``'s linear update, :meth:`linearised_measurement`)
 and adds the dropped second-order variance ``var(T) var(r x)`` to R
-(:meth:`bilinear_variance`). By default (``sensor_error_update='estimate_misalignment'``) the
-scale factors ``T[a, a]`` are Schmidt *consider* states (:class:`ConsiderKalmanFilter`: carried
-in the covariance, never corrected): as EKF states their common scale ran away (Ljung 1979),
-since a common gain on every reading trades against the unknown sea force's amplitude. The
-cross-axis terms ``T[a, j]`` are EKF states: the other axis's motion is known independently
-(a roll from the strokes, a heave from the other accelerometers), so they converge (rescue
-platform, 60 s: 1 % misalignments to 2 % of their value) and the innovations then see the
-run's own draw, not the prior's spread.
+(:meth:`bilinear_variance`). By default (``sensor_error_update='consider'``) every term is a
+Schmidt *consider* state (:class:`ConsiderKalmanFilter`: carried in the covariance and its
+correlations, never corrected). As EKF states the scale factors ran away (Ljung 1979), since a
+common gain on every reading trades against the unknown sea force's amplitude; the cross-axis
+terms converge ('estimate_misalignment': rescue platform, 60 s: 1 % misalignments to 2 % of
+their value) but grow over-confident as a joint state-and-parameter EKF does, the more so the
+longer the run and the more terms (wamv16, 12 of them: one at e^2/P 14 after 50 s; ensemble
+NEES 56.0 of 48, 40 % of steps in band, against 51.4 and 91 % considered, for 3 % more heave
+error; docs/estimator.md).
 
 Noise: ``R`` holds the IMU white noise over its noise bandwidth and the quantisation step
 ``LSB^2 / 12`` (``imu_model.imu_covariance``), plus ``accel_model_std`` / ``gyro_model_std``
@@ -128,7 +129,10 @@ DEFAULT_WAVE_DAMPING_RATIO = 0.3
 #: resonator would not be.
 DEFAULT_COLOUR_RATIO = 3.0
 #: Upper bound of the fitted colour ratio, and the accelerometer noise the fit assumes when
-#: none is given (mems_16g at 200 Hz).
+#: none is given (mems_16g at 200 Hz). The lower bound is 1 (the corner at the peak): below
+#: it the likelihood of the force record alone prefers a smoother force than the filter can
+#: live on (wamv16_survey fits 0.68, heave error 2.22 -> 2.65 mm; the regular Fridsma sea
+#: runs to any floor, 0.1: 0.27 -> 1.32 mm).
 COLOUR_RATIO_MAX = 200.0
 DEFAULT_ACCEL_NOISE_STD = 0.005
 #: Floor of sigma_d as an acceleration of each dof's own inertia (m/s^2 or rad/s^2): a dof
@@ -138,10 +142,11 @@ DISTURBANCE_ACCEL_FLOOR = 0.5
 #: wave forces are an order below the first-order ones (Faltinsen 1990, ch. 5).
 DRIFT_FRACTION = 0.1
 DRIFT_TIME = 10.0
-#: How the scale-factor/misalignment states are fused: 'estimate_misalignment' (the cross-axis
-#: terms EKF-corrected, the scale factors considered), 'consider' (Schmidt: all carried in the
-#: covariance, never corrected) or 'estimate' (all EKF-corrected). See the module docstring.
-SENSOR_ERROR_UPDATES = ('estimate_misalignment', 'consider', 'estimate')
+#: How the scale-factor/misalignment states are fused: 'consider' (Schmidt: all carried in the
+#: covariance, never corrected; the default), 'estimate_misalignment' (the cross-axis terms
+#: EKF-corrected, the scale factors considered) or 'estimate' (all EKF-corrected). See the
+#: module docstring.
+SENSOR_ERROR_UPDATES = ('consider', 'estimate_misalignment', 'estimate')
 #: Seconds of a sea record simulated for the nonlinear sea-model fit (linear_model_residual):
 #: the Welch window; a restarted estimator pays it again (0.7 s on the default scenario).
 RESIDUAL_WINDOW = 20.0
@@ -360,7 +365,7 @@ class StateFilter:
                  accel_model_std=DEFAULT_ACCEL_MODEL_STD, gyro_model_std=DEFAULT_GYRO_MODEL_STD,
                  compensate_delay=True, colour_ratio=DEFAULT_COLOUR_RATIO, initial='rest',
                  sensor_error_states=True, disturbance_floor=DISTURBANCE_ACCEL_FLOOR,
-                 sensor_error_update='estimate_misalignment', damping_levels=DAMPING_LEVELS,
+                 sensor_error_update='consider', damping_levels=DAMPING_LEVELS,
                  antialias_states=False, antialias_noise=True):
         self.model = model
         n = model.n
@@ -1702,20 +1707,29 @@ def chi2_bounds(dim, n_samples, level=0.95):
 
 
 def independent_samples(series):
-    """Effective number of independent samples of a stationary series, ``N / tau`` with the
-    integrated autocorrelation time ``tau = 1 + 2 sum_k rho_k`` summed while ``rho_k > 0``
-    (the initial positive sequence; Geyer 1992, Statist. Sci. 7(4))."""
-    x = np.asarray(series, float) - np.mean(series)
+    """Effective number of independent samples of a stationary series, ``N / tau``.
+
+    ``tau = -1 + 2 sum_m G_m`` is the integrated autocorrelation time by Geyer's initial
+    positive sequence: the pair sums ``G_m = rho_2m + rho_2m+1`` (``rho_0 = 1``) are summed
+    while positive (Geyer 1992, Statist. Sci. 7(4), sec. 3.3). A constant series is one
+    sample: whatever it holds, it drew it once.
+    """
+    x = np.asarray(series, float)
+    if x.ndim != 1 or len(x) < 2 or not np.all(np.isfinite(x)):
+        raise InputError('independent_samples', 'series', f'{x.shape} values',
+                         'a finite 1-D series of at least 2 samples')
+    x = x - x.mean()
+    if not np.any(x):
+        return 1
     n = len(x)
     spectrum = np.fft.rfft(x, 2 * n)
-    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
-    if acf[0] <= 0.0:
-        return n
+    acf = np.fft.irfft(spectrum * np.conj(spectrum), 2 * n)[:n]
     rho = acf / acf[0]
-    negative = np.flatnonzero(rho[1:] <= 0.0)
-    stop = negative[0] + 1 if negative.size else n
-    tau = 1.0 + 2.0 * float(np.sum(rho[1:stop]))
-    return max(1, int(n / max(tau, 1.0)))
+    pairs = rho[:n - n % 2].reshape(-1, 2).sum(axis=1)
+    negative = np.flatnonzero(pairs <= 0.0)
+    stop = negative[0] if negative.size else len(pairs)
+    tau = -1.0 + 2.0 * float(np.sum(pairs[:stop]))
+    return max(1, min(n, int(n / max(tau, 1.0))))
 
 
 @dataclasses.dataclass
@@ -1727,6 +1741,8 @@ class OfflineRun:
     truth: np.ndarray             # (N, dim_checked) true q, q', biases
     checked: np.ndarray           # indices of x with a truth
     nees: np.ndarray              # (N,) e' P^-1 e over the checked states
+    nees_motion: np.ndarray       # (N,) the same over q, q' alone (their marginal P)
+    nees_sensor: np.ndarray       # (N,) over the biases and sensor-error terms alone
     nis: np.ndarray               # (N,) innovations' NIS over the rows used
     nis_dim: np.ndarray           # (N,) rows used
     variances: np.ndarray         # (N, dim_checked) the filter's variances of them
@@ -1737,6 +1753,16 @@ class OfflineRun:
         column = list(self.checked).index(index)
         sel = self.t >= since
         return float(np.sqrt(np.mean((self.x[sel, index] - self.truth[sel, column]) ** 2)))
+
+    @property
+    def motion_dim(self):
+        """Dimension of nees_motion: q and q'."""
+        return 2 * self.filter.n
+
+    @property
+    def sensor_dim(self):
+        """Dimension of nees_sensor: the biases and the sensor-error terms."""
+        return len(self.checked) - self.motion_dim
 
     def averages(self, since, stride):
         """(mean NEES, NEES dim, mean NIS, mean NIS dim, samples) over every stride-th step."""
@@ -1764,6 +1790,10 @@ def run_filter_offline(sf, result, sensors, drop=None):
     N = len(result.t)
     x = np.empty((N, sf.dim_x))
     nees = np.empty(N)
+    nees_motion = np.empty(N)
+    nees_sensor = np.empty(N)
+    motion = slice(0, 2 * n)
+    sensor = slice(2 * n, len(checked))
     nis = np.empty(N)
     nis_dim = np.empty(N)
     variances = np.empty((N, len(checked)))
@@ -1779,8 +1809,11 @@ def run_filter_offline(sf, result, sensors, drop=None):
         P = sf.kf.P[np.ix_(checked, checked)]
         e = truth[k] - xk[checked]
         nees[k] = e @ np.linalg.solve(P, e)
+        nees_motion[k] = e[motion] @ np.linalg.solve(P[motion, motion], e[motion])
+        nees_sensor[k] = e[sensor] @ np.linalg.solve(P[sensor, sensor], e[sensor])
         nis[k] = sf.last_nis
         nis_dim[k] = np.count_nonzero(sf.last_used)
         variances[k] = np.diag(P)
-    return OfflineRun(t=result.t, x=x, truth=truth, checked=checked, nees=nees, nis=nis,
+    return OfflineRun(t=result.t, x=x, truth=truth, checked=checked, nees=nees,
+                      nees_motion=nees_motion, nees_sensor=nees_sensor, nis=nis,
                       nis_dim=nis_dim, variances=variances, filter=sf)

@@ -98,6 +98,9 @@ UKF_KAPPA = 0.0
 #: rectify). This filter has the contacts' own force; at 0.1 the drift states on the skids of
 #: sealab_cruise took -4.7 and -2.8 kN that the truth does not have, with the heaves 17 mm low.
 UKF_DRIFT_FRACTION = 0.01
+#: The UKF's sensor-error update (state_filter.SENSOR_ERROR_UPDATES): the cross-axis terms
+#: corrected, the scale factors considered.
+UKF_SENSOR_ERROR_UPDATE = 'estimate_misalignment'
 #: Whether the IMUs' white noise is carried through the anti-alias states (coloured, as the
 #: sensor puts it out) rather than as white noise of the readings (R).
 ANTIALIAS_NOISE = True
@@ -239,6 +242,9 @@ class UnscentedStateFilter(sf.StateFilter):
         self.nonlinear = Integrator(model, MAX_SUBSTEP, 'exact').nonlinear
         kwargs.setdefault('antialias_states', True)
         kwargs.setdefault('antialias_noise', ANTIALIAS_NOISE)
+        # Not the linear filter's 'consider': with every term considered sealab's ensemble
+        # NIS fell from 5.48 to 4.93 of 7 (74 -> 56 % of steps in band), NEES 60.5 -> 59.1.
+        kwargs.setdefault('sensor_error_update', UKF_SENSOR_ERROR_UPDATE)
         if kwargs['antialias_noise'] not in (True, False):
             raise InputError(_SOURCE, 'antialias_noise', kwargs['antialias_noise'],
                              'must be True or False (noise states are the linear filter\'s)')
