@@ -254,13 +254,13 @@ ENSEMBLE_DURATION = 30.0
 ENSEMBLE_INSIDE = 0.90
 ENSEMBLE_FILTER = {'fridsma_cabin': 'kf', 'rescue_catamaran': 'kf', 'sealab_three_wing': 'ukf',
                    'wamv16': 'kf'}
-ENSEMBLE_STATUS = {
+ENSEMBLE_NIS_STATUS = {
     'sealab_three_wing': 'UKF ensemble (8 x 30 s, told of the start-up ramp as the node '
-                         'tells it): NEES 60.5 (dim 20), 0 % of steps in its band (88 not told '
-                         'of the ramp, when the hull accelerometer biases were learnt wrong in '
-                         'it, e^2/P 15 and 18, now 4.9 and 1.6); NIS 5.48, 74 % in band (the '
-                         'sea rate roughness is counted in the rate state as well): skids '
-                         'lifting off, the absolute heave a few mm off and over-confident',
+                         'tells it; NEES 19.4 of 20, 96.9 % of steps in band, 60.5 and 0 % '
+                         'while the update reused the propagated sigma points, which carry no '
+                         'process noise): NIS 4.89 of 7, 54.6 % in band: pessimistic, the hull '
+                         'z reading at y^2/S 0.23 (its predicted spread, through the dampers '
+                         'from the skid velocities, 4 times the innovations)',
 }
 _ENSEMBLES = {}
 
@@ -294,12 +294,15 @@ def ensemble(vessel):
 
 
 @pytest.mark.parametrize('vessel', sorted(CASES))
-def test_ensemble_nees_and_nis_within_95_percent_bands(vessel, request):
-    if vessel in ENSEMBLE_STATUS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=ENSEMBLE_STATUS[vessel]))
-    e = ensemble(vessel)
-    assert e['inside'][0] >= ENSEMBLE_INSIDE, 'NEES'
-    assert e['inside'][1] >= ENSEMBLE_INSIDE, 'NIS'
+def test_ensemble_nees_within_95_percent_bands(vessel):
+    assert ensemble(vessel)['inside'][0] >= ENSEMBLE_INSIDE
+
+
+@pytest.mark.parametrize('vessel', sorted(CASES))
+def test_ensemble_nis_within_95_percent_bands(vessel, request):
+    if vessel in ENSEMBLE_NIS_STATUS:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=ENSEMBLE_NIS_STATUS[vessel]))
+    assert ensemble(vessel)['inside'][1] >= ENSEMBLE_INSIDE
 
 
 def test_sea_model_of_a_lift_off_sea_fits_the_linear_model_residual():
@@ -713,15 +716,17 @@ def test_ukf_selected_where_contacts_lift_off_and_tracks_a_near_linear_vessel():
     assert err < 0.5 * rms
     assert ukf_cost > kf_cost
     # In the default scenario (Hs 0.42 m: contacts dry 49 % of the linear response's time) the
-    # linear filter is the better one (30 s, seeds 1-3, after 10 s: 13.2 against 42.7 mm;
-    # 62.2 mm before the UKF read the sea's rate roughness as noise of the contact readings).
+    # UKF is no better than the linear filter at 3-4 times its cost (30 s, seeds 1-3, after
+    # 10 s: 13.0 against 15.2 mm on average; 42.7 mm before its update drew its points with the
+    # process noise, 62.2 mm before it read the sea's rate roughness as noise of the contact
+    # readings), so the linear filter stays (LIFT_OFF_FRACTION).
     errors = {}
     for kind in ('kf', 'ukf'):
         model, result, out = default_scenario_run(kind, 15.0)
         errors[kind] = out.rms_error(model.dof_index('platform.heave'), 5.0)
     print(f'default scenario, 15 s: heave rms error KF {errors["kf"] * 1e3:.1f} mm, UKF '
           f'{errors["ukf"] * 1e3:.1f} mm')
-    assert errors['kf'] < errors['ukf']
+    assert errors['ukf'] > 0.75 * errors['kf']
 
 
 def default_scenario_run(kind, duration):
@@ -1407,9 +1412,13 @@ def test_the_ukf_told_of_the_sea_ramp_does_not_expect_crests_that_are_not_there(
                                     mounts=mounts, imu=sc.imu_preset, sea_ramp_time=-1.0)
 
 
-def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
+def test_the_contact_transform_tracks_as_the_unscented_one():
     """transform='contact' (core/contact_transform.py, docs/estimator.md item 12): the same UKF
-    with quadrature in the contacts' subspace. sealab at 5 kn, seed 1, 20 s, after 10 s."""
+    with quadrature in the contacts' subspace. sealab at 5 kn, seed 1, 20 s, after 10 s. It was
+    the more consistent (NEES 0.6 of the unscented one's) while the unscented update reused
+    the propagated sigma points, which carry no process noise; drawn from the prior with it,
+    the unscented one is (docs/estimator.md item 17). Both track; the contact transform's
+    NEES stays within 1.6 times the unscented one's."""
     figures = {}
     for transform in ('unscented', 'contact'):
         model, result, filt, sensors, _, _ = scenario_filter('sealab_three_wing', 20.0, 'ukf',
@@ -1422,7 +1431,7 @@ def test_the_contact_transform_is_more_consistent_than_the_unscented_one():
                               out.rms_error(heave, SETTLE))
     print(f'\nsealab 5 kn, seed 1, 20 s: NEES / NIS / heave error: unscented '
           f'{figures["unscented"]}, contact {figures["contact"]}')
-    assert figures['contact'][0] < 0.8 * figures['unscented'][0]
+    assert figures['unscented'][0] < figures['contact'][0] < 1.6 * figures['unscented'][0]
     assert figures['contact'][2] < 1.2 * figures['unscented'][2]
     with pytest.raises(InputError, match='transform'):
         scenario_filter('sealab_three_wing', 1.0, 'ukf', transform='cubature')

@@ -50,7 +50,10 @@ quadrature in the subspace the nonlinear forces read (:meth:`UnscentedStateFilte
 nonlinear_subspace`) and central differences in the rest, because the unscented set sees
 each contact's kink only through the Cholesky columns' share of its immersion (the skids'
 wet fraction 0.80 / 0.68 against the truth's 0.73 / 0.63). Process noise
-is additive (van Loan on the linear part), as filterpy's UKF assumes. Cost: about 1.9 ms per
+is additive (van Loan on the linear part), as filterpy's UKF assumes; the update draws its
+sigma points from the predicted mean and covariance with that noise in it (the additive-noise
+UKF, Wan & van der Merwe 2000, where filterpy's update would reuse the propagated points,
+which carry none). Cost: about 1.9 ms per
 5 ms step on sealab_three_wing (59 states with 20 anti-alias states, 119 sigma points; 1.65 ms
 without the roughness, whose wet share takes one more contact evaluation) on a 2-core
 machine, 5.3 times the linear filter's 0.35 ms (44 states; ``bench/bench_state_filters.py``).
@@ -76,17 +79,19 @@ _SOURCE = 'UnscentedStateFilter'
 MAX_SUBSTEP = 0.005
 #: Sigma-point spread (Wan & van der Merwe 2000 suggest 1e-3 .. 1; the widest samples the
 #: contact's kink, not only the tangent at the mean: sealab_cruise, 20 s, NEES 209 at 1.0 and
-#: 370 at 0.5, 1e7 at 0.1; since the roughness and the ramp, 5 kn, seeds 1-3, 30 s: 60.3 at 1.0
-#: with heave errors of 4.0-5.0 mm, 56.8 at 0.8 with 5.7-7.7 mm, 108.5 at 1.3).
+#: 370 at 0.5, 1e7 at 0.1). Since the update draws its points with the process noise, 5 kn,
+#: seeds 1-3, 30 s: NEES 16.7 / 20.0 / 23.4 at 1.0 with heave errors of 3.4-5.7 mm; 22.2 /
+#: 22.4 / 32.3 at 0.8 (5.6-6.3 mm); 25.2 / 32.5 / 19.1 at 1.3 (5.2-7.2 mm).
 UKF_ALPHA = 1.0
 #: ``make_state_filter(kind='auto')`` takes this filter for a vessel whose contacts are dry (or
 #: pull) for more than this fraction of the design sea's linear response
 #: (:func:`lift_off_fraction`): a craft that jumps. Measured (30 s, seeds 1-3, cabin heave rms
-#: error KF / UKF): sealab_cruise at 5 kn, fraction 1.00, 10.6 / 4.5 mm (NIS 4.4 / 5.5 of 7);
+#: error KF / UKF): sealab_cruise at 5 kn, fraction 1.00, 10.6 / 4.3 mm (NIS 3.4 / 4.9 of 7);
 #: the rescue catamaran's contacts lift off for a while but mostly stay wet, and there the UKF
-#: is worse or fails: default 0.49, 13.2 / 42.7 mm; the 0.8 Hz impact sea 0.34, 247 mm / a
-#: UKF that diverges at 20.5 s; rescue_measured_in 0.86, no UKF at all (its design sea has no
-#: linear sea force to fit the UKF's). At 0.01 (the earlier bound) all four took the UKF.
+#: is no better or fails: default 0.49, 13.0 / 15.2 mm at 3-4 times the cost; the 0.8 Hz
+#: impact sea 0.34, 146 mm / a UKF that diverges on every seed (22 s); rescue_measured_in
+#: 0.86, no UKF at all (its design sea has no linear sea force to fit the UKF's). At 0.01 (the
+#: earlier bound) all four took the UKF.
 LIFT_OFF_FRACTION = 0.95
 #: Corner of the noise colouring the probe elevation, as a multiple of w0: high, the elevation
 #: rate at speed is rough over a filter step.
@@ -107,12 +112,13 @@ ANTIALIAS_NOISE = True
 #: How the Gaussian is carried through the process model and the readings: 'contact'
 #: (contact_transform: quadrature in the contacts' and end stops' subspace, the rest by central
 #: differences) or 'unscented' (Merwe's scaled sigma points on the whole state). sealab_cruise
-#: at 5 kn, seeds 1-3, 30 s, after 10 s: NEES (dim 20) 37.2 / 29.6 / 42.4 against 58.8 / 55.7 /
-#: 66.2, the motion block 5.9-7.0 of 8 against 35, heave rms error 3.1-3.5 mm against 4.0-5.0,
-#: the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626 (unscented 0.80 /
-#: 0.68); docs/estimator.md item 12.
+#: at 5 kn, seeds 1-3, 30 s, after 10 s: NEES (dim 20) 37.2 / 29.6 / 42.4, heave rms error
+#: 3.1-3.5 mm, the skids' wet fraction 0.736 / 0.623 against the truth's 0.734 / 0.626
+#: (unscented 0.80 / 0.68); docs/estimator.md item 12. It was the more consistent while the
+#: unscented update reused points without the process noise (58.8 / 55.7 / 66.2); since that
+#: was fixed the unscented one is (16.7 / 20.0 / 23.4, 3.4-5.7 mm; item 17).
 #: Not the default: in the closed loop (which it holds since the IMU sample at a damper switch
-#: is read with the damping before it, docs/estimator.md item 13) it gains nothing for 1.75 x
+#: is read with the damping before it, docs/estimator.md item 13) it gained nothing for 1.75 x
 #: the cost (bench_control, 10 kn skyhook on-off from the estimate: 41.3 % against 43.8 %).
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'unscented'
@@ -586,6 +592,10 @@ class UnscentedStateFilter(sf.StateFilter):
             ukf.Q = Q
             if self._contact is None:
                 ukf.predict(dt=dt)
+                # The update's points from the prior with Q in it: filterpy's update reuses
+                # the propagated points, which carry no process noise, so S and Pxz left out
+                # H Q H^T and Q H^T (sealab_cruise 5 kn ensemble NEES 60.5 -> 19.4 of 20).
+                ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
             else:
                 X = self._contact.points(ukf.x, ukf.P)
                 ukf.x, P, _ = self._contact.moments(X, self.propagate(X, dt))
