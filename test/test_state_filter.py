@@ -1020,6 +1020,43 @@ def test_estimator_resets_a_corrupted_filter_and_never_returns_its_estimate():
     assert heave_err < 0.3 * np.std(truth[later])
 
 
+@pytest.mark.parametrize('error', [np.linalg.LinAlgError('Singular matrix'),
+                                   FloatingPointError('overflow')])
+def test_a_step_that_raises_is_a_fault_not_a_crash(error):
+    """A filter step that raises a linear-algebra or floating-point error (a singular
+    innovation covariance: filterpy inverts S, the UKF solves with it) leaves the filter half
+    updated. The node's bookkeeping takes it as a fault: reset, counted, reported with the
+    error, and the fresh filter fuses that stamp; every other stamp is answered as before."""
+    model, result, filt, sensors = _two_imu_case(50.0, 294.0, duration=3.0)
+    readings, strokes = sensors.read_record(result)
+    bad_at = 100
+    step = filt.step
+
+    def failing_step(t, imu=None, strokes=None, calls=[0]):
+        if abs(t - result.t[bad_at]) < 1e-9 and not calls[0]:
+            calls[0] += 1
+            filt.kf.x[:] = 1.0e3          # half-updated when it raised
+            raise error
+        return step(t, imu, strokes)
+    filt.step = failing_step
+    faults = []
+    period_ns = int(round(filt.dt * 1e9))
+    est = HeaveEstimator(filt, period_ns, 2, on_fault=lambda s, r: faults.append((s, r)))
+    answered = []
+    for k in range(len(result.t)):
+        stamp = k * period_ns
+        for mount in filt.mounts:
+            answered += est.add(stamp, mount, (readings[mount][0][k],
+                                               readings[mount][1][k])) or []
+        answered += est.add(stamp, 'stroke', strokes[k]) or []
+    answered += est.flush_all()
+    assert est.counts['filter_resets'] == 1
+    assert faults == [(bad_at * period_ns, f'step failed: {type(error).__name__}: {error}')]
+    assert [e.stamp_ns for e in answered] == [k * period_ns for k in range(len(result.t))]
+    for e in answered:                     # none carries the half-updated 1e3
+        assert np.all(np.isfinite(e.x)) and np.all(np.abs(e.x[:2 * model.n]) < 10.0)
+
+
 @pytest.mark.ros
 def test_state_estimator_node_resets_and_never_publishes_a_corrupted_estimate(
         tmp_path, monkeypatch):

@@ -350,7 +350,9 @@ class HeaveEstimator:
     * a second input of the same name for a waiting stamp is refused ('duplicates');
     * a step longer than 1.5 periods (stamps without any input in between) counts 'gaps'; a
       step longer than MAX_STEP restarts the filter;
-    * safety net: after every step the filter's ``fault()`` (if it has one) is asked whether
+    * safety net: a step that raises ``LinAlgError`` or ``FloatingPointError`` (a singular
+      innovation covariance) is a fault; after every step the filter's ``fault()`` (if it
+      has one) is asked whether
       its state is sane (finite; for a StateFilter also not absurd, ABSURD_RANGE_FACTOR). If
       not, the filter is reset ('filter_resets'; ``on_fault(stamp_ns, reason)``, if given, is
       told why) and the fresh filter takes that stamp's readings again (a first step only
@@ -380,6 +382,7 @@ class HeaveEstimator:
             raise InputError('HeaveEstimator', 'max_wait_periods', max_wait_periods,
                              'must be an integer >= 0')
         self.filter = heave_filter
+        self._step_failure = None
         self.period_ns = int(period_ns)
         self.max_wait_periods = int(max_wait_periods)
         self._wait_ns = self.max_wait_periods * self.period_ns + self.period_ns // 2
@@ -500,7 +503,13 @@ class HeaveEstimator:
     def _step(self, stamp_ns, values):
         if self._before_step is not None:
             self._before_step(stamp_ns)
-        self.filter.stamp_step(stamp_ns * 1e-9, values)
+        self._step_failure = None
+        try:
+            self.filter.stamp_step(stamp_ns * 1e-9, values)
+        except (np.linalg.LinAlgError, FloatingPointError) as error:
+            # A singular innovation covariance or a covariance that lost definiteness: the
+            # filter's state is half-updated, so it is a fault like a non-finite one.
+            self._step_failure = f'step failed: {type(error).__name__}: {error}'
 
     def _restart_filter(self):
         """Mid-run restart: the filter's own restart() where it has one (the state filter's
@@ -510,7 +519,7 @@ class HeaveEstimator:
     def _sane(self, stamp_ns):
         """True if the filter's state is sane; else reset it, count and report why."""
         check = getattr(self.filter, 'fault', None)
-        reason = check() if check is not None else None
+        reason = self._step_failure or (check() if check is not None else None)
         if reason is None:
             return True
         self._restart_filter()
