@@ -54,6 +54,9 @@ def _simulate(args):
         scenario = dataclasses.replace(scenario, duration=float(args.duration))
     print(f'[sealab] {scenario.name}: {model.name} for {scenario.duration:g} s at '
           f'{1 / scenario.internal_dt:g} Hz internal step', flush=True)
+    from sealab_ros.core.integrators import step_size_warnings
+    for warning in step_size_warnings(model, scenario.internal_dt):
+        print(f'[sealab] warning: {warning}', file=sys.stderr, flush=True)
     damping = controller = None
     law = scenario.control.get('law', 'passive')
     if law == 'passive' and set(scenario.control) <= {'law', 'c'}:

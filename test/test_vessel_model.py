@@ -464,3 +464,33 @@ def test_a_run_that_diverges_at_too_long_a_step_is_refused_naming_the_step():
                 run()
         else:
             assert np.all(np.isfinite(run().q))
+
+
+def test_step_size_warnings_name_the_element_and_the_step_that_fits():
+    """integrators.step_size_warnings: the elements the exact scheme takes explicitly (end
+    stops, lifting contacts, the damping commanded beyond nominal) against the step. The
+    shipped scenarios are quiet at their own internal_dt; at 5 ms the end stops speak, each
+    naming its omega dt and the step that fits, and at that step they are quiet again. The
+    omega is the stop-engaged model's own highest mode (an independent eigen-solve)."""
+    import re
+    from sealab_ros.core.integrators import STIFF_OMEGA_DT_MAX, step_size_warnings
+    from sealab_ros.core.scenario import load_scenario
+    for name in ('default', 'fridsma_regular_head', 'rescue_impact_large_heave',
+                 'rescue_measured_in', 'sealab_cruise', 'wamv16_survey'):
+        sc = load_scenario(name)
+        assert step_size_warnings(sc.model(), sc.internal_dt) == [], name
+    model = load_scenario('default').model()
+    found = step_size_warnings(model, 0.005)
+    assert len(found) == 2 and all('end stop (100000 N/m)' in w for w in found)
+    omega = float(re.search(r'omega ([\d.]+) rad/s', found[0]).group(1))
+    fits = float(re.search(r'; ([\d.e-]+) s or shorter', found[0]).group(1))
+    # Both stops engaged: the highest mode of M^-1 (K + k_stop G^T G) is the stop's.
+    K = model.K + model.sus_G.T @ np.diag(model.sus_stop_k) @ model.sus_G
+    highest = np.sqrt(np.max(np.linalg.eigvals(model.M_inv @ K).real))
+    print(f'\nrescue end stop: omega {omega:.2f} rad/s, stop-engaged highest mode '
+          f'{highest:.2f} rad/s; fits {fits:g} s')
+    assert omega == pytest.approx(highest, rel=0.1)
+    assert fits == pytest.approx(STIFF_OMEGA_DT_MAX / omega, rel=1e-2)
+    assert not any('end stop' in w for w in step_size_warnings(model, 0.99 * fits))
+    sealab = load_scenario('sealab_cruise').model()
+    assert any('damping up to c_max' in w for w in step_size_warnings(sealab, 0.01))

@@ -151,6 +151,55 @@ def foh_discretisation(A, B, dt):
     return Ad, Bd0, Bd1
 
 
+#: Largest omega dt of an element the exact scheme takes explicitly (an end stop, a contact
+#: that lifts off) before a step is too long for it. 1-DOF, 80 kg on a 2 MN/m elastic stop,
+#: nothing damped (omega 158 rad/s), 2 s: energy kept 0.96 at omega dt 0.16, 0.67 at 0.32,
+#: 0.17 at 0.79; a single impact's restitution within 0.2 % up to 0.32.
+STIFF_OMEGA_DT_MAX = 0.35
+#: Largest rate dt of the commanded damping beyond nominal, (c_max - c) / m_eff, which the
+#: scheme also takes explicitly: sealab_three_wing at c_max (187 1/s) is stable at 10 ms
+#: (rate dt 1.9) and diverges at 20 ms; accuracy goes well before.
+DAMPING_RATE_DT_MAX = 1.0
+
+
+def step_size_warnings(model, dt):
+    """Why ``dt`` (s) is too long for the elements the exact scheme takes explicitly: a list
+    of messages (empty if none), each naming the element, its omega dt (end stops, contacts
+    that lift off: sqrt(k / m_eff)) or rate dt (the damping commanded beyond nominal up to
+    c_max, and a lifting contact's damping: c / m_eff), the limit, and the longest step that
+    keeps within it. ``m_eff = 1 / (g M^-1 g^T)`` is the mass the element's row ``g`` sees."""
+    m = model
+    checks = []
+    for i, name in enumerate(m.suspension_names):
+        g = m.sus_G[i]
+        inv_mass = float(g @ m.M_inv @ g)
+        if m.sus_stop_k[i] > 0.0:
+            checks.append((f'{name} end stop ({m.sus_stop_k[i]:g} N/m)', 'omega',
+                           np.sqrt(m.sus_stop_k[i] * inv_mass), STIFF_OMEGA_DT_MAX))
+        extra = m.sus_c_max[i] - m.sus_c[i]
+        if extra > 0.0:
+            checks.append((f'{name} damping up to c_max ({m.sus_c_max[i]:g} N s/m)', 'rate',
+                           extra * inv_mass, DAMPING_RATE_DT_MAX))
+    speed = m.reference_speed
+    for j, name in enumerate(m.contact_names):
+        if not m.con_lift_off[j]:
+            continue
+        g = m.con_G[j]
+        inv_mass = float(g @ m.M_inv @ g)
+        k = m.con_k0[j] + m.con_k_u2[j] * speed ** 2
+        c = m.con_c0[j] + m.con_c_u[j] * speed
+        if k > 0.0:
+            checks.append((f'contact {name} ({k:g} N/m, lifting off)', 'omega',
+                           np.sqrt(k * inv_mass), STIFF_OMEGA_DT_MAX))
+        if c > 0.0:
+            checks.append((f'contact {name} damping ({c:g} N s/m, lifting off)', 'rate',
+                           c * inv_mass, DAMPING_RATE_DT_MAX))
+    unit = {'omega': 'rad/s', 'rate': '1/s'}
+    return [f'internal_dt {dt:g} s is long for {what}: {kind} dt {value * dt:.2f} > {limit:g} '
+            f'({kind} {value:.4g} {unit[kind]}); {limit / value:.3g} s or shorter keeps within '
+            f'it' for what, kind, value, limit in checks if value * dt > limit]
+
+
 class Integrator:
     """Fixed-step integrator of one model; state ``x = [q, q']`` about static equilibrium."""
 

@@ -56,7 +56,7 @@ from std_msgs.msg import Float64MultiArray
 
 from sealab_ros.core.damper_laws import DamperActuator
 from sealab_ros.core.errors import InputError
-from sealab_ros.core.integrators import Integrator
+from sealab_ros.core.integrators import Integrator, step_size_warnings
 from sealab_ros.core.measured_in import drive_block
 from sealab_ros.core.scenario import TIME_MODES
 from sealab_ros.core.simulate import mount_reading, snapshot
@@ -147,6 +147,8 @@ class VesselPlant(SealabNode):
         self.n_periods = int(np.ceil(duration / self.period - 1e-9))
         self.publish_every = sc.output_every_periods
         self.integrator = Integrator(self.model, self.dt)
+        for warning in step_size_warnings(self.model, self.dt):
+            self.get_logger().warning(warning)
         self.x = np.zeros(2 * self.model.n)
         # The damper set-point (the last command, or passive) and the coefficient in force.
         self.commanded = self.model.sus_c.copy()
