@@ -157,8 +157,8 @@ def foh_discretisation(A, B, dt):
 #: 0.17 at 0.79; a single impact's restitution within 0.2 % up to 0.32.
 STIFF_OMEGA_DT_MAX = 0.35
 #: Largest rate dt of the commanded damping beyond nominal, (c_max - c) / m_eff, which the
-#: scheme also takes explicitly: sealab_three_wing at c_max (187 1/s) is stable at 10 ms
-#: (rate dt 1.9) and diverges at 20 ms; accuracy goes well before.
+#: scheme also takes explicitly: sealab_three_wing held at c_max (206 1/s on its skids'
+#: m_eff) is stable at 10 ms (rate dt 2.1) and diverges at 20 ms; accuracy goes well before.
 DAMPING_RATE_DT_MAX = 1.0
 
 
