@@ -952,6 +952,24 @@ def test_fault_tells_a_diverged_or_non_finite_filter():
     assert filt.fault() is None
 
 
+def _through_estimator(filt, readings, strokes, n, scale=None):
+    """Feed n steps of SensorEmulator readings and strokes through HeaveEstimator(filt), as
+    state_estimator does, the accelerometer reading of (step, mount) times scale(k, mount):
+    (estimator, estimates answered, faults told (stamp, reason), period in ns)."""
+    faults = []
+    period_ns = int(round(filt.dt * 1e9))
+    est = HeaveEstimator(filt, period_ns, 2, on_fault=lambda s, r: faults.append((s, r)))
+    answered = []
+    for k in range(n):
+        stamp = k * period_ns
+        for mount in filt.mounts:
+            f = readings[mount][0][k] * (scale(k, mount) if scale else 1.0)
+            answered += est.add(stamp, mount, (f, readings[mount][1][k])) or []
+        answered += est.add(stamp, 'stroke', strokes[k]) or []
+    answered += est.flush_all()
+    return est, answered, faults, period_ns
+
+
 def test_estimator_resets_a_corrupted_filter_and_never_returns_its_estimate():
     """A corrupting input through the node's bookkeeping (HeaveEstimator, as state_estimator
     feeds it): one finite but absurd IMU reading (1e200 m/s^2: it passes the NaN check). The
@@ -981,18 +999,9 @@ def test_estimator_resets_a_corrupted_filter_and_never_returns_its_estimate():
     assert probe.fault() is not None
     filt.full_scale = np.full_like(filt.full_scale, np.inf)
 
-    faults = []
-    period_ns = int(round(filt.dt * 1e9))
-    est = HeaveEstimator(filt, period_ns, 2, on_fault=lambda s, r: faults.append((s, r)))
-    answered = []
-    for k in range(len(result.t)):
-        stamp = k * period_ns
-        for mount in filt.mounts:
-            f = readings[mount][0][k] * (1e200 if (k == bad_at and mount == 'platform_imu')
-                                         else 1.0)
-            answered += est.add(stamp, mount, (f, readings[mount][1][k])) or []
-        answered += est.add(stamp, 'stroke', strokes[k]) or []
-    answered += est.flush_all()
+    est, answered, faults, period_ns = _through_estimator(
+        filt, readings, strokes, len(result.t),
+        scale=lambda k, mount: 1e200 if (k == bad_at and mount == 'platform_imu') else 1.0)
     assert est.counts['filter_resets'] == 2   # the step, then the fresh filter on that reading
     assert len(faults) == 2 and all(s == bad_at * period_ns for s, _ in faults)
     assert 'absurd' in faults[0][1] or 'non-finite' in faults[0][1]
@@ -1039,17 +1048,8 @@ def test_a_step_that_raises_is_a_fault_not_a_crash(error):
             raise error
         return step(t, imu, strokes)
     filt.step = failing_step
-    faults = []
-    period_ns = int(round(filt.dt * 1e9))
-    est = HeaveEstimator(filt, period_ns, 2, on_fault=lambda s, r: faults.append((s, r)))
-    answered = []
-    for k in range(len(result.t)):
-        stamp = k * period_ns
-        for mount in filt.mounts:
-            answered += est.add(stamp, mount, (readings[mount][0][k],
-                                               readings[mount][1][k])) or []
-        answered += est.add(stamp, 'stroke', strokes[k]) or []
-    answered += est.flush_all()
+    est, answered, faults, period_ns = _through_estimator(filt, readings, strokes,
+                                                          len(result.t))
     assert est.counts['filter_resets'] == 1
     assert faults == [(bad_at * period_ns, f'step failed: {type(error).__name__}: {error}')]
     assert [e.stamp_ns for e in answered] == [k * period_ns for k in range(len(result.t))]
