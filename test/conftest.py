@@ -25,3 +25,24 @@ def processes():
     yield started
     for process in started:
         process.cleanup()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collection_modifyitems(config, items):
+    """Groups for ``pytest -n N --dist loadgroup`` (README's test command): every test that
+    starts DDS participants (marked ``ros``) runs in one worker, one at a time, as in a serial
+    run, so no two node graphs share the two cores; the others run by module, so a module's
+    cached runs are made once, in parallel with the DDS tests."""
+    for item in items:
+        group = 'dds' if item.get_closest_marker('ros') else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
+    result = yield
+    # pytest-xdist marks the groups by suffixing the node ids, which pytest 9.2 no longer lets
+    # it do (xdist issue 1386): the tests then spread as if ungrouped, silently.
+    if os.environ.get('PYTEST_XDIST_WORKER') and config.getvalue('loadgroup'):
+        ungrouped = [item.nodeid for item in items if '@' not in item.nodeid]
+        if ungrouped:
+            raise pytest.UsageError(
+                f'--dist loadgroup did not group {len(ungrouped)} tests ({ungrouped[0]}): '
+                'install the pytest that requirements-test.txt pins')
+    return result

@@ -25,8 +25,17 @@ STOP_TIMEOUT = 5.0  # s per escalation step when a test cleans up
 # Domain IDs 0..101 are safe on Linux; a pid-seeded order keeps parallel test runs apart.
 # SEALAB_TEST_DOMAINS=LOW-HIGH (inclusive) confines a run to its own range, so that test runs
 # started at the same time on one machine can never meet.
+# Under pytest-xdist each worker takes every k-th id of the range (worker gwN of k: ids
+# LOW + N, LOW + N + k, ...), so two workers never share a domain either.
 _LOW, _HIGH = (int(v) for v in os.environ.get('SEALAB_TEST_DOMAINS', '0-101').split('-'))
-_DOMAIN_IDS = random.Random(os.getpid()).sample(range(_LOW, _HIGH + 1), _HIGH + 1 - _LOW)
+_WORKER = re.fullmatch(r'gw(\d+)', os.environ.get('PYTEST_XDIST_WORKER', ''))
+_WORKERS = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')) if _WORKER else 1
+_OWN_IDS = range(_LOW + (int(_WORKER.group(1)) % _WORKERS if _WORKER else 0), _HIGH + 1,
+                 _WORKERS)
+if not _OWN_IDS:
+    raise RuntimeError(f'SEALAB_TEST_DOMAINS={_LOW}-{_HIGH} leaves no domain id for each of '
+                       f'{_WORKERS} test workers')
+_DOMAIN_IDS = random.Random(os.getpid()).sample(_OWN_IDS, len(_OWN_IDS))
 _next_domain = [0]
 #: What decides where a node's DDS participant looks for peers and how it sends.
 DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',

@@ -151,6 +151,7 @@ def relay_specs():
     return PARAMETERS
 
 
+@pytest.mark.ros
 @settings(max_examples=120, **SETTINGS)
 @given(st.sampled_from(['plant', 'relay']), st.data())
 def test_parameter_overrides_are_validated(rclpy_context, which, data):

@@ -5,6 +5,8 @@ import os
 import re
 import sys
 
+import pytest
+
 from ros_test_utils import InProcessNode, RunningProcess, fixture, ros_env, wait_for
 from sealab_ros.graph import LOCALHOST_UDP_PROFILE, graph_env, localhost_only_env
 
@@ -49,6 +51,7 @@ def shared_memory_use(pid):
     return segments, threads
 
 
+@pytest.mark.ros
 def test_a_node_on_ros_env_talks_over_udp_on_loopback_without_shared_memory(
         tmp_path, monkeypatch):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -71,6 +74,7 @@ def test_a_node_on_ros_env_talks_over_udp_on_loopback_without_shared_memory(
     assert segments == [] and threads == [], (segments, threads)
 
 
+@pytest.mark.ros
 def test_participants_past_the_default_initial_peer_range_find_each_other(tmp_path, monkeypatch):
     """Loopback has no multicast: participants meet through announcements to the initial
     peers' ports, participant ids 0..maxInitialPeersRange-1. Fast DDS's default range is 4; the
