@@ -88,22 +88,6 @@ def test_lockstep_graph_runs_records_and_responds_to_the_sea(tmp_path, env):
     assert 'RMS cabin vertical acceleration' in output
 
 
-def test_lockstep_is_bit_identical_for_the_same_seed(tmp_path, env):
-    scenario = scenario_file(tmp_path)
-    runs = []
-    for name in ('first', 'second'):
-        code, output = sealab_run(scenario, os.path.join(tmp_path, name), env)
-        assert code == 0, output[-4000:]
-        runs.append(truth(os.path.join(tmp_path, name, 'run.mcap'), '/plant/platform/odom'))
-    for key in ('pose.pose.position.z', 'twist.twist.linear.z', 'pose.pose.orientation.x'):
-        assert np.array_equal(runs[0][key], runs[1][key]), key
-    other = scenario_file(tmp_path, 'other', seed=5)
-    code, output = sealab_run(other, os.path.join(tmp_path, 'other'), env)
-    assert code == 0, output[-4000:]
-    different = truth(os.path.join(tmp_path, 'other', 'run.mcap'), '/plant/platform/odom')
-    assert not np.array_equal(runs[0]['pose.pose.position.z'], different['pose.pose.position.z'])
-
-
 def test_damper_command_changes_suspension_force(tmp_path, env):
     forces = {}
     for damping in (40.0, 600.0):
@@ -140,6 +124,9 @@ def test_bad_parameter_stops_node_with_message(env):
 
 
 def test_two_namespaced_graphs_run_side_by_side_without_crosstalk(tmp_path, env):
+    """Two graphs in their own namespaces on one domain, at once: each bag holds its own
+    graph's topics, and lockstep is deterministic: graph a is bit-identical to a solo run of
+    its scenario (the same seed, alone on the machine), graph b (another seed) differs."""
     scenario = scenario_file(tmp_path)
     other = scenario_file(tmp_path, 'other', seed=9)
     procs = []
@@ -169,7 +156,11 @@ def test_two_namespaced_graphs_run_side_by_side_without_crosstalk(tmp_path, env)
     assert code == 0, output[-4000:]
     side = truth(os.path.join(tmp_path, 'a', 'run.mcap'), '/a/plant/platform/odom')
     solo = truth(os.path.join(tmp_path, 'solo', 'run.mcap'), '/plant/platform/odom')
-    assert np.array_equal(side['pose.pose.position.z'], solo['pose.pose.position.z'])
+    for key in ('pose.pose.position.z', 'twist.twist.linear.z', 'pose.pose.orientation.x'):
+        assert len(solo[key]) == int(round(2.0 * 100.0)), key
+        assert np.array_equal(side[key], solo[key]), key
+    seed_9 = truth(os.path.join(tmp_path, 'b', 'run.mcap'), '/b/plant/platform/odom')
+    assert not np.array_equal(side['pose.pose.position.z'], seed_9['pose.pose.position.z'])
 
 
 def test_a_graph_does_not_start_in_a_namespace_another_graph_uses(tmp_path, env):
