@@ -2,9 +2,10 @@
 
 Offline in the core: simulate() a seeded sea, emulate the IMUs (imu_model, the scenario's
 preset at the control rate) and the potentiometers, run the filter, compare with the truth.
-NEES/NIS are time averages over one sample per STRIDE steps (0.5 s: adjacent 5 ms samples are
-strongly correlated and the chi-square bound assumes independent ones) after SETTLE seconds,
-against the two-sided 95 % bound for N * dim dof (Bar-Shalom et al. 2001, sec. 5.4.2).
+Consistency is judged over ENSEMBLE_RUNS independent runs (Bar-Shalom et al. 2001, sec.
+5.4.2): the ensemble-average NEES and NIS at each step after SETTLE seconds against their
+two-sided 95 % chi-square bands, and each run's time averages against a Student-t interval
+from their scatter over the runs (test_run_averages_over_the_ensemble says why not one run's).
 """
 import dataclasses
 import math
@@ -20,7 +21,6 @@ from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_recor
 from sealab_ros.core.simulate import simulate
 
 SETTLE = 10.0
-STRIDE = 100
 DURATION = 60.0
 
 # (scenario, sea changes): the shipped vessels in their shipped seas, the two catamarans in a
@@ -70,8 +70,9 @@ def consistency_run(vessel):
 
 
 def figures(vessel):
-    """A single run's NEES and NIS after SETTLE against their two-sided 95 % bounds, and the
-    heave errors.
+    """A single run's heave errors, and its NEES and NIS after SETTLE against the two-sided
+    95 % bounds of its independent samples (printed only: they miss the per-run draws, see
+    test_run_averages_over_the_ensemble).
 
     The motion states' NEES (q, q') and the NIS are time averages: their bound counts the
     independent samples in each series (its integrated autocorrelation time,
@@ -195,53 +196,6 @@ def test_heave_estimate_tracks_truth_on_long_runs(vessel):
     assert f['rate_err'] < 0.05 * f['rate_rms']
 
 
-# Measured (seeded, deterministic) where the filter is outside its 95 % bound: strict xfails,
-# they document the gap and fail loudly if the filter starts to meet it.
-NEES_STATUS = {
-    'sealab_three_wing': 'motion NEES 16.4 above [6.7, 9.4] (34 independent; sensor errors 6.6 '
-                         'inside [4.4, 23.3]): the skids leave the water; the linear filter '
-                         'cannot follow and the drift and sensor-error states absorb the '
-                         'contact forces',
-}
-NIS_STATUS = {
-    'fridsma_cabin': 'NIS 7.39 below [7.88, 8.12] (4108 independent): the IMU noise, '
-                     'coloured by its anti-alias filter (lag-1 correlation 0.58 at the '
-                     'filter rate), taken as white: the estimate keeps part of each '
-                     "sample's noise and the next prediction then cancels part of the "
-                     'next, most on the z channels (hull z y^2/S 0.77, cabin z 0.87); '
-                     "antialias_noise='state' carries it (docs/estimator.md)",
-    'rescue_catamaran': 'NIS 6.52 below [6.88, 7.12] (3916 independent): the coloured IMU '
-                        'noise, as on fridsma_cabin (platform z y^2/S 0.75: its prediction '
-                        'error is as large as S - R says, but correlates -0.28 with the '
-                        "reading's noise)",
-    'wamv16': 'NIS 14.03 below [14.85, 15.16] (4820 independent): the z accelerometers read '
-              'below their predicted variance, as the rescue platform z does (uncut, the '
-              "sea's short-wave roughness at the point probes made the NIS 9.42, the z "
-              'innovations 3-16 times smaller than predicted)',
-    'sealab_three_wing': 'NIS 3.06 below [6.52, 6.68] (dim 6.6: clipped readings censored): '
-                         'contacts lifting off (not linear); '
-                         'pessimistic with the maximum-likelihood zeta (10.1, optimistic, with '
-                         'the spectral one)',
-}
-
-
-@pytest.mark.parametrize('vessel', sorted(CASES))
-def test_nees_within_95_percent_bounds(vessel, request):
-    if vessel in NEES_STATUS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=NEES_STATUS[vessel]))
-    f = figures(vessel)
-    assert f['motion_bounds'][0] <= f['motion_nees'] <= f['motion_bounds'][1], 'motion'
-    assert f['sensor_bounds'][0] <= f['sensor_nees'] <= f['sensor_bounds'][1], 'sensor errors'
-
-
-@pytest.mark.parametrize('vessel', sorted(CASES))
-def test_nis_within_95_percent_bounds(vessel, request):
-    if vessel in NIS_STATUS:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=NIS_STATUS[vessel]))
-    f = figures(vessel)
-    assert f['nis_bounds'][0] <= f['nis'] <= f['nis_bounds'][1]
-
-
 # -- Monte Carlo consistency: the ensemble over independent seas and IMU draws ---------------
 # Bar-Shalom, Li and Kirubarajan 2001, sec. 5.4.2: over M independent runs the ensemble-average
 # NEES (NIS) at each step, times M, is chi-square with M * dim dof for a consistent filter, so
@@ -270,14 +224,18 @@ def ensemble(vessel):
     IMU draws and noise all independent), with their dims and the time-averages."""
     if vessel in _ENSEMBLES:
         return _ENSEMBLES[vessel]
-    nees, nis = [], []
+    nees, nis, run_motion, run_sensor, run_nis = [], [], [], [], []
     for seed in range(1, ENSEMBLE_RUNS + 1):
         _, result, out, _, _, _ = filtered_run(vessel, ENSEMBLE_DURATION,
                                                ENSEMBLE_FILTER[vessel], seed=seed)
         sel = result.t >= SETTLE
         nees.append(out.nees[sel])
         nis.append(out.nis[sel])
+        run_motion.append(float(out.nees_motion[sel].mean()))
+        run_sensor.append(float(out.nees_sensor[sel].mean()))
+        run_nis.append(float(np.mean(out.nis[sel] / out.nis_dim[sel])))
         dim_x, dim_z = len(out.checked), float(out.nis_dim[sel].mean())
+        motion_dim, sensor_dim = out.motion_dim, out.sensor_dim
     nees, nis = np.mean(nees, axis=0), np.mean(nis, axis=0)
     M = ENSEMBLE_RUNS
     nees_band = sf.chi2_bounds(dim_x, M)
@@ -288,9 +246,29 @@ def ensemble(vessel):
           f'NEES {nees.mean():.2f} (dim {dim_x}), {100 * inside[0]:.1f} % of steps in '
           f'{np.round(nees_band, 2)}; NIS {nis.mean():.2f} (dim {dim_z:.1f}), '
           f'{100 * inside[1]:.1f} % in {np.round(nis_band, 2)}')
+    # Each run's time average, as the single-run checks take it, over the M runs: the runs
+    # are independent (each draws its own sea, biases and sensor errors), so their mean has a
+    # Student-t interval from their own scatter, which holds the per-run draws of the
+    # constants that one run's time average cannot see (nor its independent-sample bound).
+    per_run = {'motion NEES': np.asarray(run_motion) / motion_dim,
+               'sensor-error NEES': np.asarray(run_sensor) / sensor_dim,
+               'NIS': np.asarray(run_nis)}
+    intervals = {name: student_t_interval(v) for name, v in per_run.items()}
+    for name, values in per_run.items():
+        print(f'{vessel}: per-run {name} / dim {np.round(values, 3)}, mean '
+              f'{values.mean():.3f} in {np.round(intervals[name], 3)}')
     _ENSEMBLES[vessel] = dict(inside=inside, nees=float(nees.mean()), nis=float(nis.mean()),
-                              dim_x=dim_x, dim_z=dim_z)
+                              dim_x=dim_x, dim_z=dim_z, intervals=intervals)
     return _ENSEMBLES[vessel]
+
+
+def student_t_interval(values, confidence=0.95):
+    """Two-sided Student-t interval of the mean of independent values."""
+    from scipy import stats
+    values = np.asarray(values, float)
+    half = stats.t.ppf(0.5 + confidence / 2.0, len(values) - 1) * values.std(ddof=1) \
+        / math.sqrt(len(values))
+    return float(values.mean() - half), float(values.mean() + half)
 
 
 @pytest.mark.parametrize('vessel', sorted(CASES))
@@ -303,6 +281,56 @@ def test_ensemble_nis_within_95_percent_bands(vessel, request):
     if vessel in ENSEMBLE_NIS_STATUS:
         request.applymarker(pytest.mark.xfail(strict=True, reason=ENSEMBLE_NIS_STATUS[vessel]))
     assert ensemble(vessel)['inside'][1] >= ENSEMBLE_INSIDE
+
+
+# Measured (seeded, deterministic) where the interval misses 1: strict xfails, they document
+# the gap and fail loudly if the filter starts to meet it.
+RUN_AVERAGE_NIS_STATUS = {
+    'rescue_catamaran': 'per-run NIS / dim 0.895-0.994, mean 0.940 in [0.913, 0.967]: the IMU '
+                        'noise, coloured by its anti-alias filter (lag-1 correlation 0.57 at '
+                        'the filter rate), taken as white: the estimate keeps part of each '
+                        "sample's noise and the next prediction cancels part of the next "
+                        '(platform z y^2/S 0.75; its prediction error correlates -0.28 with '
+                        "the reading's noise). antialias_noise='state' carries it "
+                        '(docs/estimator.md)',
+    'wamv16': 'per-run NIS / dim 0.934-1.018, mean 0.968 in [0.943, 0.994]: the coloured IMU '
+              'noise, as on the rescue catamaran (the z accelerometers read below their '
+              'predicted variance)',
+    'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
+                         'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
+                         'spread, through the dampers from the skid velocities, 4 times the '
+                         'innovations)',
+}
+
+
+@pytest.mark.parametrize('vessel', sorted(CASES))
+def test_run_averages_over_the_ensemble(vessel):
+    """Each run's time-averaged NEES, per dof, over the ensemble's M independent runs: the
+    motion states' (q, q') and the biases' and sensor-error terms', each mean of M per-run
+    averages inside a Student-t 95 % interval from their scatter that holds 1.
+
+    Not one run's time average against the chi-square bound of its independent samples:
+    part of the error is a draw per run (the biases' and sensor errors' and, through them,
+    the slow part of the heave), which that bound cannot see (the autocorrelation time
+    removes the series' mean, which holds the draw). Measured, 50 s runs, seeds 1-3: the
+    motion NEES read 6.84 and 5.13 of 8 on rescue_catamaran (bounds 7.3-8.7 and 7.2-8.9),
+    12.8 of 14 on wamv16 (13.2-14.9), where the scenario's seed had passed; over the ensemble
+    the per-run values scatter from 0.57 to 1.18 times their dimension."""
+    e = ensemble(vessel)
+    for name in ('motion NEES', 'sensor-error NEES'):
+        low, high = e['intervals'][name]
+        assert low <= 1.0 <= high, (name, low, high)
+
+
+@pytest.mark.parametrize('vessel', sorted(CASES))
+def test_run_average_nis_over_the_ensemble(vessel, request):
+    """Each run's time-averaged NIS per row used, over the ensemble's runs: the mean of the M
+    per-run averages inside a Student-t 95 % interval that holds 1."""
+    if vessel in RUN_AVERAGE_NIS_STATUS:
+        request.applymarker(pytest.mark.xfail(strict=True,
+                                              reason=RUN_AVERAGE_NIS_STATUS[vessel]))
+    low, high = ensemble(vessel)['intervals']['NIS']
+    assert low <= 1.0 <= high, (low, high)
 
 
 def test_sea_model_of_a_lift_off_sea_fits_the_linear_model_residual():
