@@ -1398,6 +1398,74 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     assert figures['rough'][2] < figures['exact'][2]
 
 
+def test_contacts_the_gaussian_puts_out_of_the_water_are_held_dry():
+    """A lift-off contact whose immersion the filter's Gaussian puts above zero with less
+    than contact_gate probability is dry at every sigma point (NonlinearForces held_dry).
+    sealab_three_wing's keels sit 0.3 m clear at 5 kn and are never wet in the plant; without
+    the gate Merwe's points at 7.7 sigma wetted them at most steps, and their 8 kN s/m damping
+    on a sea rate drawn as far out pushed the hull: the hull's rates and the skids' were the
+    worse for it. Off by default (CONTACT_GATE, docs/estimator.md item 19)."""
+    from sealab_ros.core import state_ukf
+    from sealab_ros.core.integrators import Integrator
+    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 15.0,
+                                                                    seed=1)
+    keels = np.array(['keel' in name for name in model.contact_names])
+    assert keels.sum() == 3 and np.all(model.con_lift_off)
+    # The core's forces: a keel held dry pushes as a keel out of the water, the others as
+    # they are.
+    nl = Integrator(model, 0.001, 'exact').nonlinear
+    q = np.zeros((1, model.n))
+    q[0, model.dof_index('hull.heave')] = -0.5          # keels and skids in the water
+    v, u = np.zeros_like(q), np.zeros((1, model.n_inputs))
+    Q_free, state = nl(q, v, u, u, want_state=True)
+    assert state.contact_wet[0].all()
+    Q_held, held_state = nl(q, v, u, u, want_state=True, held_dry=keels)
+    np.testing.assert_array_equal(held_state.contact_wet[0], ~keels)
+    np.testing.assert_array_equal(held_state.contact_force[0, keels], 0.0)
+    np.testing.assert_array_equal(held_state.contact_force[0, ~keels],
+                                  state.contact_force[0, ~keels])
+    keel_force = state.contact_force[0, keels] @ model.con_G[keels]
+    np.testing.assert_allclose(Q_free[0] - Q_held[0], keel_force, rtol=1e-12, atol=1e-9)
+    assert state_ukf.CONTACT_GATE == 0.0
+    figures = {}
+    for gate in (1e-4, None):
+        options = {} if gate is None else {'contact_gate': gate}
+        filt, _, _ = state_ukf.make_state_filter(
+            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
+            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
+            sea_ramp_time=sc.ramp_time, **options)
+        held = []
+        step = filt.step
+
+        def counted(t, imu=None, strokes=None, filt=filt, step=step, held=held):
+            x = step(t, imu, strokes)
+            held.append(np.zeros(len(keels), bool) if filt.held_dry is None
+                        else filt.held_dry.copy())
+            return x
+        filt.step = counted
+        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
+                                    stroke_noise_std=sc.stroke_noise_std,
+                                    stroke_range=(filt.stroke_low, filt.stroke_high))
+        out = sf.run_filter_offline(filt, result, sensors)
+        held = np.array(held)[result.t >= 8.0]
+        errors = [out.rms_error(model.n + model.dof_index(d), 8.0)
+                  for d in ('hull.heave', 'hull.pitch', 'skid_front.heave', 'skid_rear.heave')]
+        figures[gate] = (held.mean(axis=0), errors)
+    held, gated = figures[1e-4]
+    _, free = figures[None]
+    print(f'\nsealab 5 kn, 15 s, after 8 s: share of steps held dry {np.round(held, 3)}; '
+          f'rate errors hull heave, pitch, skids {np.round(gated, 4)} against '
+          f'{np.round(free, 4)} without the gate')
+    assert np.all(held[keels] == 1.0) and np.all(held[~keels] == 0.0)
+    assert not figures[None][0].any()
+    assert all(g < f for g, f in zip(gated, free)), (gated, free)
+    for bad in (-0.1, 1.5, float('nan')):
+        with pytest.raises(InputError, match='contact_gate'):
+            state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt,
+                                        kind='ukf', mounts=mounts, imu=sc.imu_preset,
+                                        contact_gate=bad)
+
+
 def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario():
     """estimator_settings: filter 'auto' unless the scenario's estimator section pins one (a
     name it does not know stops the run); choose_filter ('auto') takes the UKF for a craft

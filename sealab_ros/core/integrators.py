@@ -76,8 +76,12 @@ class NonlinearForces:
         return speed is not None and self._speed_dependent and speed != \
             self.model.reference_speed
 
-    def __call__(self, q, v, u, ud, damping=None, speed=None, want_state=False):
-        """Generalised force Q_nl; q, v, u, ud may carry a leading sample axis."""
+    def __call__(self, q, v, u, ud, damping=None, speed=None, want_state=False,
+                 held_dry=None):
+        """Generalised force Q_nl; q, v, u, ud may carry a leading sample axis.
+
+        ``held_dry`` (n_contacts,) bool: lift-off contacts taken as dry whatever their
+        immersion (a state filter's gate for contacts its Gaussian puts out of the water)."""
         m = self.model
         s = q @ self._sus_GT + u @ self._sus_HT
         sd = v @ self._sus_GT + ud @ self._sus_HT
@@ -110,6 +114,8 @@ class NonlinearForces:
             total = k * immersion - cc * scd
             linear = m.con_preload - self.k_ref * sc - self.c_ref * scd
             wet = immersion > 0.0
+            if held_dry is not None:
+                wet = wet & ~(held_dry & m.con_lift_off)
             contact_total = np.where(m.con_lift_off,
                                      np.where(wet, np.maximum(total, 0.0), 0.0), total)
             Q = Q + (contact_total - linear) @ m.con_G

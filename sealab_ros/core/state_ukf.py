@@ -120,6 +120,13 @@ ANTIALIAS_NOISE = True
 #: Not the default: in the closed loop (which it holds since the IMU sample at a damper switch
 #: is read with the damping before it, docs/estimator.md item 13) it gained nothing for 1.75 x
 #: the cost (bench_control, 10 kn skyhook on-off from the estimate: 41.3 % against 43.8 %).
+#: Default ``contact_gate`` (UnscentedStateFilter.gate_contacts): a lift-off contact whose
+#: immersion the Gaussian puts above zero with less than this probability is held dry at
+#: every sigma point. Off (0): at 1e-4 sealab's rates are better at 5 kn, but its ensemble
+#: NEES turns optimistic (19.4 -> 27.9 of 20, 96.9 -> 20.7 % of steps in band) and at the
+#: shipped 10 kn, where the keels do get wet, the pick's heave-rate estimate is worse (35.2 ->
+#: 54.5 mm/s; docs/estimator.md item 19).
+CONTACT_GATE = 0.0
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'unscented'
 #: Quadrature points of the 'contact' transform, and whether the set turns by a random
@@ -264,6 +271,10 @@ class UnscentedStateFilter(sf.StateFilter):
         if self.transform not in UKF_TRANSFORMS:
             raise InputError(_SOURCE, 'transform', self.transform,
                              f'must be one of {UKF_TRANSFORMS}')
+        self.contact_gate = require_range(_SOURCE, 'contact_gate',
+                                          kwargs.pop('contact_gate', CONTACT_GATE),
+                                          low=0.0, high=1.0)
+        self.held_dry = None
         roughness = kwargs.pop('probe_roughness', 0.0)
         allowed = f'must be one or {model.n_probes} finite values >= 0 (m/s), one per probe'
         try:
@@ -275,6 +286,7 @@ class UnscentedStateFilter(sf.StateFilter):
             raise InputError(_SOURCE, 'probe_roughness', roughness, allowed)
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
         self._rough_gain = self._roughness_gain()
+        self._immersion_rows, self._immersion_rate_rows = self._contact_rows()
 
     # -- layout: [q, v, u, u', eta (per probe), e, anti-alias, biases, sensor terms] ----------
 
@@ -326,6 +338,45 @@ class UnscentedStateFilter(sf.StateFilter):
             gain[row] = np.abs((kin.surge_q, kin.sway_q, kin.vertical_q)[axis] @ per_force) \
                 * force_std
         return gain
+
+    def _contact_rows(self):
+        """(T, T') (n_lift_off, dim_x): each lift-off contact's immersion less its
+        reference, ``-(G q + H u)``, and its rate, ``-(G q' + H u')``, as rows on the state."""
+        m, p = self.model, self.model.n_probes
+        lift = m.con_lift_off
+        T = np.zeros((int(np.count_nonzero(lift)), self.dim_x))
+        Td = np.zeros_like(T)
+        T[:, self.slice_q], T[:, self.slice_u] = -m.con_G[lift], -m.con_H[lift, :p]
+        Td[:, self.slice_v], Td[:, self.slice_ud] = -m.con_G[lift], -m.con_H[lift, :p]
+        return T, Td
+
+    def gate_contacts(self, x, P, dt):
+        """Hold dry (``held_dry``, used by nonlinear_force until the next call) each lift-off
+        contact whose immersion, linear in the state and so Gaussian under (x, P), is above
+        zero with probability below ``contact_gate`` at the start and at the end of a step of
+        dt (the immersion carried on at its rate). The sigma points sample a tail with weight
+        1/(2 (n + lambda)) each (1/118 on sealab_three_wing), so a contact the Gaussian puts
+        out of the water all but surely is wet at some of them: ungated, sealab's keels at 5 kn
+        (never wet in the plant) at 72 % of the steps, their 8 kN s/m damping on a sea rate
+        drawn at 7.7 sigma (26 m/s) pushing the hull; the hull z reading's predicted spread
+        is 0.26 (m/s^2)^2 for innovations of 0.047, gated 0.028 for 0.012 (docs/estimator.md
+        item 19, which says why the gate is off by default)."""
+        if not self.contact_gate or not len(self._immersion_rows):
+            self.held_dry = None
+            return
+        from scipy.special import ndtr
+        lift = self.model.con_lift_off
+        reference = self.model.con_immersion[lift]
+        wet = np.zeros(len(reference))
+        for T in (self._immersion_rows, self._immersion_rows + dt * self._immersion_rate_rows):
+            std = np.sqrt(np.maximum(np.einsum('ij,jk,ik->i', T, P, T), 0.0))
+            mean = reference + T @ x
+            with np.errstate(divide='ignore', invalid='ignore'):
+                p = np.where(std > 0.0, ndtr(mean / std), (mean > 0.0).astype(float))
+            wet = np.maximum(wet, p)
+        held = np.zeros(len(self.model.contact_names), bool)
+        held[lift] = wet < self.contact_gate
+        self.held_dry = held if held.any() else None
 
     def contacts_wet(self, X):
         """(N, n_contacts) whether each contact pushes at states X (a contact that does not
@@ -426,7 +477,7 @@ class UnscentedStateFilter(sf.StateFilter):
         u[:, :p] = X[:, self.slice_u]
         ud[:, :p] = X[:, self.slice_ud]
         return self.nonlinear(X[:, :n], X[:, n:2 * n], u, ud, self.damping,
-                              want_state=want_state)
+                              want_state=want_state, held_dry=self.held_dry)
 
     def propagate(self, X, dt):
         """States X (N, dim_x) after dt seconds of the core model (ETD2RK sub-steps), the
@@ -553,6 +604,7 @@ class UnscentedStateFilter(sf.StateFilter):
         finally:
             self.initial = chosen
         self._rough_var = np.zeros(self.n_imu_rows)
+        self.held_dry = None
         T = self.nonlinear_subspace() if self.transform == 'contact' else np.zeros((0, 0))
         self._contact = ContactSubspaceTransform(
             T, CONTACT_POINTS, rotate=CONTACT_ROTATE) if len(T) else None
@@ -590,6 +642,7 @@ class UnscentedStateFilter(sf.StateFilter):
                 Q[aa, aa] += np.kron(np.diag(self._rough_var),
                                      np.outer(self.aa_B, self.aa_B))
             ukf.Q = Q
+            self.gate_contacts(ukf.x, ukf.P, dt)
             if self._contact is None:
                 ukf.predict(dt=dt)
                 # The update's points from the prior with Q in it: filterpy's update reuses
@@ -600,9 +653,11 @@ class UnscentedStateFilter(sf.StateFilter):
                 X = self._contact.points(ukf.x, ukf.P)
                 ukf.x, P, _ = self._contact.moments(X, self.propagate(X, dt))
                 ukf.P = P + Q
+            self.gate_contacts(ukf.x, ukf.P, 0.0)
         else:
             # First call: no prediction, the sigma points of the prior are the update's, their
             # anti-alias states at the steady state of their own readings.
+            self.gate_contacts(ukf.x, ukf.P, 0.0)
             ukf.sigmas_f = self.start_antialias(ukf.points_fn.sigma_points(ukf.x, ukf.P))
             if self.antialias_states:
                 ukf.x = ukf.Wm @ ukf.sigmas_f
