@@ -63,6 +63,7 @@ import math
 
 import numpy as np
 import scipy.linalg
+from scipy.special import ndtr
 from filterpy.common import van_loan_discretization
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
@@ -109,6 +110,13 @@ UKF_SENSOR_ERROR_UPDATE = 'estimate_misalignment'
 #: Whether the IMUs' white noise is carried through the anti-alias states (coloured, as the
 #: sensor puts it out) rather than as white noise of the readings (R).
 ANTIALIAS_NOISE = True
+#: Default ``contact_gate`` (UnscentedStateFilter.gate_contacts): a lift-off contact whose
+#: immersion the Gaussian puts above zero with less than this probability is held dry at
+#: every sigma point. Off (0): at 1e-4 sealab's rates are better at 5 kn, but its ensemble
+#: NEES turns optimistic (19.4 -> 27.9 of 20, 96.9 -> 20.7 % of steps in band) and at the
+#: shipped 10 kn, where the keels do get wet, the pick's heave-rate estimate is worse (35.2 ->
+#: 54.5 mm/s; docs/estimator.md item 19).
+CONTACT_GATE = 0.0
 #: How the Gaussian is carried through the process model and the readings: 'contact'
 #: (contact_transform: quadrature in the contacts' and end stops' subspace, the rest by central
 #: differences) or 'unscented' (Merwe's scaled sigma points on the whole state). sealab_cruise
@@ -120,13 +128,6 @@ ANTIALIAS_NOISE = True
 #: Not the default: in the closed loop (which it holds since the IMU sample at a damper switch
 #: is read with the damping before it, docs/estimator.md item 13) it gained nothing for 1.75 x
 #: the cost (bench_control, 10 kn skyhook on-off from the estimate: 41.3 % against 43.8 %).
-#: Default ``contact_gate`` (UnscentedStateFilter.gate_contacts): a lift-off contact whose
-#: immersion the Gaussian puts above zero with less than this probability is held dry at
-#: every sigma point. Off (0): at 1e-4 sealab's rates are better at 5 kn, but its ensemble
-#: NEES turns optimistic (19.4 -> 27.9 of 20, 96.9 -> 20.7 % of steps in band) and at the
-#: shipped 10 kn, where the keels do get wet, the pick's heave-rate estimate is worse (35.2 ->
-#: 54.5 mm/s; docs/estimator.md item 19).
-CONTACT_GATE = 0.0
 UKF_TRANSFORMS = ('contact', 'unscented')
 UKF_TRANSFORM = 'unscented'
 #: Quadrature points of the 'contact' transform, and whether the set turns by a random
@@ -286,7 +287,11 @@ class UnscentedStateFilter(sf.StateFilter):
             raise InputError(_SOURCE, 'probe_roughness', roughness, allowed)
         super().__init__(model, dt, sea_force_std, wave_frequency, **kwargs)
         self._rough_gain = self._roughness_gain()
-        self._immersion_rows, self._immersion_rate_rows = self._contact_rows()
+        lift = model.con_lift_off
+        # Each lift-off contact's clearance G q + H u and its rate (immersion = reference -
+        # clearance), for gate_contacts.
+        self._clearance_rows, self._clearance_rate_rows = self._state_rows(
+            model.con_G[lift], model.con_H[lift, :model.n_probes])
 
     # -- layout: [q, v, u, u', eta (per probe), e, anti-alias, biases, sensor terms] ----------
 
@@ -339,17 +344,6 @@ class UnscentedStateFilter(sf.StateFilter):
                 * force_std
         return gain
 
-    def _contact_rows(self):
-        """(T, T') (n_lift_off, dim_x): each lift-off contact's immersion less its
-        reference, ``-(G q + H u)``, and its rate, ``-(G q' + H u')``, as rows on the state."""
-        m, p = self.model, self.model.n_probes
-        lift = m.con_lift_off
-        T = np.zeros((int(np.count_nonzero(lift)), self.dim_x))
-        Td = np.zeros_like(T)
-        T[:, self.slice_q], T[:, self.slice_u] = -m.con_G[lift], -m.con_H[lift, :p]
-        Td[:, self.slice_v], Td[:, self.slice_ud] = -m.con_G[lift], -m.con_H[lift, :p]
-        return T, Td
-
     def gate_contacts(self, x, P, dt):
         """Hold dry (``held_dry``, used by nonlinear_force until the next call) each lift-off
         contact whose immersion, linear in the state and so Gaussian under (x, P), is above
@@ -361,16 +355,15 @@ class UnscentedStateFilter(sf.StateFilter):
         drawn at 7.7 sigma (26 m/s) pushing the hull; the hull z reading's predicted spread
         is 0.26 (m/s^2)^2 for innovations of 0.047, gated 0.028 for 0.012 (docs/estimator.md
         item 19, which says why the gate is off by default)."""
-        if not self.contact_gate or not len(self._immersion_rows):
+        if not self.contact_gate or not len(self._clearance_rows):
             self.held_dry = None
             return
-        from scipy.special import ndtr
         lift = self.model.con_lift_off
         reference = self.model.con_immersion[lift]
         wet = np.zeros(len(reference))
-        for T in (self._immersion_rows, self._immersion_rows + dt * self._immersion_rate_rows):
+        for T in (self._clearance_rows, self._clearance_rows + dt * self._clearance_rate_rows):
             std = np.sqrt(np.maximum(np.einsum('ij,jk,ik->i', T, P, T), 0.0))
-            mean = reference + T @ x
+            mean = reference - T @ x
             with np.errstate(divide='ignore', invalid='ignore'):
                 p = np.where(std > 0.0, ndtr(mean / std), (mean > 0.0).astype(float))
             wet = np.maximum(wet, p)
@@ -398,16 +391,18 @@ class UnscentedStateFilter(sf.StateFilter):
         (NonlinearForces): each lift-off contact's clearance ``G q + H u`` and its rate, and,
         where the suspensions have end stops, each stroke and its rate."""
         m, p = self.model, self.model.n_probes
-        pairs = [(m.con_G[m.con_lift_off], m.con_H[m.con_lift_off, :p])]
+        rows = list(self._state_rows(m.con_G[m.con_lift_off], m.con_H[m.con_lift_off, :p]))
         if self.nonlinear.has_stops:
-            pairs.append((m.sus_G, m.sus_H[:, :p]))
-        rows = []
-        for G, H in pairs:
-            for motion, sea in ((self.slice_q, self.slice_u), (self.slice_v, self.slice_ud)):
-                R = np.zeros((len(G), self.dim_x))
-                R[:, motion], R[:, sea] = G, H
-                rows.append(R)
+            rows += self._state_rows(m.sus_G, m.sus_H[:, :p])
         return np.vstack(rows)
+
+    def _state_rows(self, G, H):
+        """(T, T') (len(G), dim_x): ``G q + H u`` and its rate ``G q' + H u'`` as rows on
+        the state."""
+        T, Td = np.zeros((2, len(G), self.dim_x))
+        T[:, self.slice_q], T[:, self.slice_u] = G, H
+        Td[:, self.slice_v], Td[:, self.slice_ud] = G, H
+        return T, Td
 
     def _probe_gain(self):
         """Std of u for unit-std eta noise (stationary Lyapunov solution of the resonator)."""
