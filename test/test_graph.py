@@ -14,7 +14,7 @@ import yaml
 from ros_test_utils import (REPO_ROOT, RunningProcess, next_domain_id, ros_env,
                             stop_process_group)
 from sealab_ros.bag.reader import open_bag
-from sealab_ros.core.scenario import scenario_path
+from sealab_ros.core.scenario import load_scenario, scenario_path
 from sealab_ros.core.vessel_file import vessel_path
 
 pytestmark = pytest.mark.ros
@@ -156,8 +156,10 @@ def test_two_namespaced_graphs_run_side_by_side_without_crosstalk(tmp_path, env)
     assert code == 0, output[-4000:]
     side = truth(os.path.join(tmp_path, 'a', 'run.mcap'), '/a/plant/platform/odom')
     solo = truth(os.path.join(tmp_path, 'solo', 'run.mcap'), '/plant/platform/odom')
+    sc = load_scenario(scenario)
+    samples = int(round(sc.duration * sc.output_rate))
     for key in ('pose.pose.position.z', 'twist.twist.linear.z', 'pose.pose.orientation.x'):
-        assert len(solo[key]) == int(round(2.0 * 100.0)), key
+        assert len(solo[key]) == samples, key
         assert np.array_equal(side[key], solo[key]), key
     seed_9 = truth(os.path.join(tmp_path, 'b', 'run.mcap'), '/b/plant/platform/odom')
     assert not np.array_equal(side['pose.pose.position.z'], seed_9['pose.pose.position.z'])
