@@ -45,7 +45,9 @@ SETUPS = (('shipped', {}),
 SETTLE = 10.0
 
 
-def run(vessel, duration, seed, filter_args):
+def core_run(vessel, duration, seed):
+    """The seeded core run and design sea every set-up of one vessel and seed reads:
+    (scenario, model, result at the filter step, filter step, design u, design u')."""
     scenario, sea = CASES[vessel]
     sc = load_scenario(scenario)
     changes = {'duration': duration, 'seed': sc.seed if seed is None else seed}
@@ -55,8 +57,12 @@ def run(vessel, duration, seed, filter_args):
     model = sc.model()
     t, u, ud, _ = sea_record(sc, model)
     result = simulate(model, t, u, ud, output_every=sc.control_every)
-    dt = sc.control_every * sc.internal_dt
     _, design_u, design_ud, _ = design_sea_record(sc, model)
+    return sc, model, result, sc.control_every * sc.internal_dt, design_u, design_ud
+
+
+def run(core, filter_args):
+    sc, model, result, dt, design_u, design_ud = core
     mounts = sc.imus or model.mount_names
     filt, _, _ = state_ukf.make_state_filter(
         model, dt, design_u, design_ud, sc.internal_dt, kind='kf', imu=sc.imu_preset,
@@ -101,10 +107,11 @@ def main():
 
 
 def report(vessel, duration, seed):
+    core = core_run(vessel, duration, seed)
     rows = []
     for name, filter_args in SETUPS:
         print(f'{vessel}, seed {seed}: {name} ...', file=sys.stderr, flush=True)
-        rows.append((name, run(vessel, duration, seed, filter_args)))
+        rows.append((name, run(core, filter_args)))
     base = rows[0][1]['wall']
     print(f'\n{vessel}, seed {rows[0][1]["seed"]}, {duration:g} s from rest, figures after '
           f'{SETTLE:g} s')

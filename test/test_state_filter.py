@@ -213,8 +213,10 @@ ENSEMBLE_NIS_STATUS = {
                          'tells it; NEES 19.4 of 20, 96.9 % of steps in band, 60.5 and 0 % '
                          'while the update reused the propagated sigma points, which carry no '
                          'process noise): NIS 4.89 of 7, 54.6 % in band: pessimistic, the hull '
-                         'z reading at y^2/S 0.23 (its predicted spread, through the dampers '
-                         'from the skid velocities, 4 times the innovations)',
+                         'z reading at y^2/S 0.23 (its predicted spread 4 times the '
+                         'innovations: half of it the never-wet keels the sigma points wet, '
+                         'the rest the skid rates through the dampers; docs/estimator.md '
+                         'item 19)',
 }
 _ENSEMBLES = {}
 
@@ -266,9 +268,9 @@ def student_t_interval(values, confidence=0.95):
     """Two-sided Student-t interval of the mean of independent values."""
     from scipy import stats
     values = np.asarray(values, float)
-    half = stats.t.ppf(0.5 + confidence / 2.0, len(values) - 1) * values.std(ddof=1) \
-        / math.sqrt(len(values))
-    return float(values.mean() - half), float(values.mean() + half)
+    low, high = stats.t.interval(confidence, len(values) - 1, loc=values.mean(),
+                                 scale=stats.sem(values))
+    return float(low), float(high)
 
 
 @pytest.mark.parametrize('vessel', sorted(CASES))
@@ -298,8 +300,8 @@ RUN_AVERAGE_NIS_STATUS = {
               'predicted variance)',
     'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
                          'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
-                         'spread, through the dampers from the skid velocities, 4 times the '
-                         'innovations)',
+                         'spread 4 times the innovations: the never-wet keels and the skid '
+                         'rates; docs/estimator.md item 19)',
 }
 
 
