@@ -93,6 +93,23 @@ def test_table7_cells_consistent_with_table6():
                           (0.111, 6.0, 'pitch'), (0.222, 6.0, 'pitch')}
 
 
+def test_no_cabin_on_the_stated_suspension_ends_its_heave_reduction_at_85_percent():
+    """The conclusions' 32-85 % ends at Table 7's lambda/L 1 cells: on the paper's own hull
+    motions, read as generously as their rounding allows, a cabin on K, C heaves at least 92 %
+    less than the rigid cabin there; in the longer waves the least falls well below 85 %."""
+    ratio, _ = fridsma.suspension_ratio(fridsma.encounter_frequency(LAMBDA_RATIOS))
+    for hb in HEIGHT_RATIOS:
+        least = [fridsma.least_heave_reduction(hb, j, ratio[j])
+                 for j in range(len(LAMBDA_RATIOS))]
+        assert least[0] == pytest.approx(92.0, abs=0.5)
+        assert least[0] > fridsma.CONCLUSION_HEAVE_RANGE[1]
+        assert fridsma.reduction(TABLE7[hb][0][0], TABLE4[hb][0][0]) < least[0]
+        assert max(least[1:]) < 80.0 and least[-1] < 10.0
+    # By hand, H/b 0.111: 0.049 x (0.004 + 0.0005) x 1.25 against 0.004 - 0.0005.
+    assert fridsma.least_heave_reduction(0.111, 0, ratio[0]) == pytest.approx(
+        100.0 * (1.0 - ratio[0] * 0.0045 * 1.25 / 0.0035))
+
+
 def test_conclusions_heave_against_rigid_pitch_against_bare_hull():
     for hb, stated in fridsma.CONCLUSION_AT_LAMBDA_1['heave'].items():
         assert fridsma.reduction(TABLE7[hb][0][0], TABLE4[hb][0][0]) == pytest.approx(
@@ -196,6 +213,7 @@ def test_goals_are_measured_on_the_rows(quick):
     assert len(heave) == 10
     assert f'ours {min(heave):.0f}-{max(heave):.0f} %' in second.detail
     assert second.passed == (min(heave) >= 32 and max(heave) <= 85)
+    assert 'heaves at least 92 % less than the rigid cabin' in second.detail
 
 
 def test_figures_are_pngs_in_the_paper_layout(quick):

@@ -313,6 +313,16 @@ def consistency(hb, quantity, j, ratio):
     return bool(low <= value <= high), low, high
 
 
+def least_heave_reduction(hb, j, ratio):
+    """Least heave reduction against the rigid cabin (percent) that a cabin on the stated
+    suspension allows at case (hb, j): its heave at ``ratio`` (the base-excitation ratio at
+    omega_e) times the hull's, the hull at the most Tables 3-4 allow (their larger value plus
+    its rounding, times CONSISTENCY_FACTOR) and the rigid cabin at the least Table 4 allows
+    (less its rounding): the most generous reading of the paper's own numbers."""
+    hull = max(TABLE3[hb][0][j], TABLE4[hb][0][j]) + ROUNDING['heave']
+    return reduction(ratio * hull * CONSISTENCY_FACTOR, TABLE4[hb][0][j] - ROUNDING['heave'])
+
+
 def reduction(suspended, baseline):
     """Reduction of the cabin motion, percent: 100 (1 - suspended / baseline)."""
     return 100.0 * (1.0 - suspended / baseline)
@@ -474,6 +484,19 @@ def run(out_dir, quick=False):
                     'Conclusions', 'all cases', f'{end} {quantity} reduction: stated (paper) '
                     f'against Table 7 vs {name}', '%', stated_end, value, 'check'))
 
+    # --- the least heave reduction a cabin on K, C allows on the paper's own hull motions
+    least = {}
+    for hb in HEIGHT_RATIOS:
+        for j, lr in enumerate(LAMBDA_RATIOS):
+            least[(hb, j)] = least_heave_reduction(hb, j, float(ratio_heave[j]))
+            comparisons.append(Comparison(
+                'Tables 7/4, eqs. (12)-(17)', _case(hb, lr),
+                'heave reduction against the rigid cabin: Table 7 vs 4 (paper) against the '
+                'least a cabin on K, C allows', '%',
+                reduction(TABLE7[hb][0][j], TABLE4[hb][0][j]), least[(hb, j)], 'check',
+                'hull at the most Tables 3-4 allow (rounding, x the consistency factor), '
+                'rigid cabin at the least Table 4 allows'))
+
     # --- our reductions (suspended cabin against the rigid cabin), predicted
     ours_reduction = {'heave': [], 'pitch': []}
     for hb in HEIGHT_RATIOS:
@@ -511,7 +534,12 @@ def run(out_dir, quick=False):
     goals.append(Goal(
         'heave reduction range of the suspended cabin within the paper\'s 32-85 %',
         bool(CONCLUSION_HEAVE_RANGE[0] <= low and high <= CONCLUSION_HEAVE_RANGE[1]),
-        f'ours {low:.0f}-{high:.0f} % (suspended cabin against rigid cabin, all 10 cases)'))
+        f'ours {low:.0f}-{high:.0f} % (suspended cabin against rigid cabin, all 10 cases); '
+        f'at lambda/L 1 a cabin on the stated K, C heaves at least '
+        f'{min(least[(hb, 0)] for hb in HEIGHT_RATIOS):.0f} % less than the rigid cabin on '
+        f'the paper\'s own hull motions, so a range consistent with Table 6 cannot end at '
+        f'{CONCLUSION_HEAVE_RANGE[1]:.0f} % (its upper end is Table 7\'s inconsistent '
+        f'lambda/L 1 cells)'))
 
     figures = _figures(out_dir, bare_runs, rigid_runs, suspended_runs, omega_e, ratios)
     notes = _notes(timing, damping, stiffness, hydrostatic, rms_table3, sag, deck_gap,
