@@ -111,9 +111,11 @@ def mean_interval(values):
     values = np.asarray(values, float)
     if len(values) < 2:
         return float(values.mean()), math.nan
-    half = stats.t.ppf(0.5 + CONFIDENCE / 2, len(values) - 1) * values.std(ddof=1) / math.sqrt(
-        len(values))
-    return float(values.mean()), float(half)
+    mean, sem = float(values.mean()), float(stats.sem(values))
+    if sem == 0.0:
+        return mean, 0.0
+    low, high = stats.t.interval(CONFIDENCE, len(values) - 1, loc=mean, scale=sem)
+    return mean, float(high - low) / 2.0
 
 
 def run_seeds(sc, model, best_c, laws, passive_settings, seeds, estimate_law=None):

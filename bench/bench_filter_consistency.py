@@ -20,7 +20,6 @@ e^2/P of its displacement and rate (1 when the filter's variance is the error's)
 pass the NEES with heave too pessimistic and pitch too optimistic: the table shows which.
 """
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -30,9 +29,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
 from sealab_ros.core import state_filter as sf  # noqa: E402
-from sealab_ros.core import state_ukf  # noqa: E402
-from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record  # noqa: E402
-from sealab_ros.core.simulate import simulate  # noqa: E402
+from sealab_ros.core.filter_trial import core_run, trial_filter  # noqa: E402
 
 #: vessel: (scenario, sea changes), as test/test_state_filter.py CASES.
 CASES = {'fridsma_cabin': ('fridsma_regular_head', None),
@@ -45,31 +42,11 @@ SETUPS = (('shipped', {}),
 SETTLE = 10.0
 
 
-def core_run(vessel, duration, seed):
-    """The seeded core run and design sea every set-up of one vessel and seed reads:
-    (scenario, model, result at the filter step, filter step, design u, design u')."""
-    scenario, sea = CASES[vessel]
-    sc = load_scenario(scenario)
-    changes = {'duration': duration, 'seed': sc.seed if seed is None else seed}
-    if sea:
-        changes['sea'] = {**sc.sea, **sea}
-    sc = dataclasses.replace(sc, **changes)
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
-    return sc, model, result, sc.control_every * sc.internal_dt, design_u, design_ud
-
-
 def run(core, filter_args):
-    sc, model, result, dt, design_u, design_ud = core
-    mounts = sc.imus or model.mount_names
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind='kf', imu=sc.imu_preset,
-        mounts=mounts, stroke_noise_std=sc.stroke_noise_std, **filter_args)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    """The shipped linear filter with filter_args over one CoreRun (every set-up of a vessel
+    and seed reads the same one)."""
+    sc, model, result = core.scenario, core.model, core.result
+    filt, sensors, _, _ = trial_filter(core, 'kf', **filter_args)
     start = time.perf_counter()
     out = sf.run_filter_offline(filt, result, sensors)
     wall = time.perf_counter() - start
@@ -107,7 +84,8 @@ def main():
 
 
 def report(vessel, duration, seed):
-    core = core_run(vessel, duration, seed)
+    scenario, sea = CASES[vessel]
+    core = core_run(scenario, duration, seed=seed, sea=sea)
     rows = []
     for name, filter_args in SETUPS:
         print(f'{vessel}, seed {seed}: {name} ...', file=sys.stderr, flush=True)

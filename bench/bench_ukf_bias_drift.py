@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
 from sealab_ros.core import state_filter as sf  # noqa: E402
-from sealab_ros.core import state_ukf  # noqa: E402
+from sealab_ros.core.filter_trial import CoreRun, trial_filter  # noqa: E402
 from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record  # noqa: E402
 from sealab_ros.core.simulate import simulate  # noqa: E402
 
@@ -40,15 +40,10 @@ def run(seed, duration, truth_dt, transform, roughness=1.0, wind=5.0, min_wavele
     t, u, ud, _ = sea_record(truth_sc, model)
     result = simulate(model, t, u, ud, dt=truth_dt, output_every=int(round(dt / truth_dt)))
     _, design_u, design_ud, _ = design_sea_record(sc, model)
-    mounts = sc.imus or model.mount_names
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, sea_ramp_time=sc.ramp_time,
-        transform=transform)
+    run = CoreRun(sc, model, result, dt, list(sc.imus or model.mount_names), design_u,
+                  design_ud)
+    filt, sensors, _, _ = trial_filter(run, 'ukf', transform=transform)
     filt._rough_gain = filt._rough_gain * roughness     # its std scaled
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
     out = sf.run_filter_offline(filt, result, sensors)
     settle = min(10.0, duration / 2)
     sel = out.t >= settle

@@ -25,9 +25,9 @@ from filterpy.kalman import MerweScaledSigmaPoints
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from bench_state_filters import seeded_run  # noqa: E402
 from sealab_ros.core import state_filter as sf  # noqa: E402
 from sealab_ros.core import state_ukf  # noqa: E402
+from sealab_ros.core.filter_trial import core_run, trial_filter  # noqa: E402
 
 SETTLE = 10.0            # s: after the start-up ramp and the filter's own transient
 EVERY = 10               # filter steps between compared steps
@@ -49,19 +49,14 @@ ROOTS = (('Cholesky (shipped)', None), ('symmetric', symmetric_root),
 
 def seeded_filter(seed, duration, root=None):
     """(model, result, UKF told of the ramp, sensors) of a seeded sealab_cruise run at 5 kn."""
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run(
-        'sealab_cruise', {'wind_speed_kn': 5.0}, duration, seed)
-    filt, _, _ = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, sea_ramp_time=sc.ramp_time)
+    run = core_run('sealab_cruise', duration, seed=seed, sea={'wind_speed_kn': 5.0})
+    filt, sensors, _, _ = trial_filter(run, 'ukf')
     if root is not None:
         filt.sigma_point_set = lambda: MerweScaledSigmaPoints(
             filt.dim_x, alpha=state_ukf.UKF_ALPHA, beta=2.0, kappa=state_ukf.UKF_KAPPA,
             sqrt_method=root)
         filt.reset()
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
+    model, result = run.model, run.result
     return model, result, filt, sensors
 
 

@@ -16,6 +16,7 @@ import scipy.linalg
 
 from sealab_ros.core import state_filter as sf
 from sealab_ros.core.errors import InputError
+from sealab_ros.core.filter_trial import core_run, trial_filter, trial_sensors
 from sealab_ros.core.heave_filter import HeaveEstimator, HeaveFilter
 from sealab_ros.core.scenario import design_sea_record, load_scenario, sea_record
 from sealab_ros.core.simulate import simulate
@@ -34,27 +35,18 @@ CASES = {
 
 
 def setup(scenario_name, sea=None, duration=DURATION, **filter_args):
-    sc = load_scenario(scenario_name)
-    changes = {'duration': duration}
-    if sea:
-        changes['sea'] = {**sc.sea, **sea}
-    sc = dataclasses.replace(sc, **changes)
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    dt = sc.control_every * sc.internal_dt
-    _, design_u, design_ud, _ = design_sea_record(sc, model)   # the sea state, not this sea
-    sea = sf.sea_model_from_record(model, design_u, design_ud, sc.internal_dt, step=dt,
-                                   accel_noise_std=sf.accel_noise_std(sc.imu_preset, dt))
-    mounts = sc.imus or model.mount_names
+    """(scenario, model, result, StateFilter, sensors): the linear filter built directly on
+    the design sea's fit (filter_args override its options), over a core run."""
+    run = core_run(scenario_name, duration, sea=sea)
+    sc, model = run.scenario, run.model
+    sea = sf.sea_model_from_record(model, run.design_u, run.design_ud, sc.internal_dt,
+                                   step=run.dt,
+                                   accel_noise_std=sf.accel_noise_std(sc.imu_preset, run.dt))
     filter_args.setdefault('wave_damping_ratio', sea.damping_ratio)
     filter_args.setdefault('colour_ratio', sea.colour_ratio)
-    filt = sf.StateFilter(model, dt, sea.force_std, sea.frequency, mounts=mounts,
+    filt = sf.StateFilter(model, run.dt, sea.force_std, sea.frequency, mounts=run.mounts,
                           imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, **filter_args)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
-    return sc, model, result, filt, sensors
+    return sc, model, run.result, filt, trial_sensors(run, filt)
 
 
 _RUNS = {}
@@ -670,19 +662,11 @@ def test_a_clipped_reading_is_fused_as_the_bound_it_is(sign):
 # -- the unscented filter: the core model's nonlinear right-hand side ---------------------------
 
 def seeded_run(vessel, duration, seed=None):
-    """A seeded core run of one CASES vessel, or of a shipped scenario by name as it is (seed
-    None: the scenario's own): (scenario, model, result at the filter step, filter step, IMU
-    mounts, design sea u and u')."""
+    """filter_trial.core_run of one CASES vessel, or of a shipped scenario by name as it is
+    (seed None: the scenario's own): (scenario, model, result at the filter step, filter
+    step, IMU mounts, design sea u and u')."""
     scenario, sea = CASES.get(vessel, (vessel, None))
-    sc = load_scenario(scenario)
-    sc = dataclasses.replace(sc, duration=duration, **({'seed': seed} if seed else {}),
-                             **({'sea': {**sc.sea, **sea}} if sea else {}))
-    model = sc.model()
-    t, u, ud, _ = sea_record(sc, model)
-    result = simulate(model, t, u, ud, output_every=sc.control_every)
-    _, design_u, design_ud, _ = design_sea_record(sc, model)
-    return (sc, model, result, sc.control_every * sc.internal_dt, sc.imus or model.mount_names,
-            design_u, design_ud)
+    return core_run(scenario, duration, seed=seed, sea=sea)
 
 
 def scenario_filter(vessel, duration, kind, seed=None, told_of_ramp=True, **options):
@@ -690,16 +674,9 @@ def scenario_filter(vessel, duration, kind, seed=None, told_of_ramp=True, **opti
     (model, result, filter, SensorEmulator, kind chosen, lift-off fraction). The filter is told
     of the scenario's start-up ramp, as the estimator node tells it (a UKF's sea noise follows
     it), unless ``told_of_ramp`` is False."""
-    from sealab_ros.core import state_ukf
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run(vessel, duration, seed)
-    filt, chosen, fraction = state_ukf.make_state_filter(
-        model, dt, design_u, design_ud, sc.internal_dt, kind=kind, mounts=mounts,
-        imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
-        sea_ramp_time=sc.ramp_time if told_of_ramp else 0.0, **options)
-    sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                stroke_noise_std=sc.stroke_noise_std,
-                                stroke_range=(filt.stroke_low, filt.stroke_high))
-    return model, result, filt, sensors, chosen, fraction
+    run = seeded_run(vessel, duration, seed)
+    filt, sensors, chosen, fraction = trial_filter(run, kind, told_of_ramp, **options)
+    return run.model, run.result, filt, sensors, chosen, fraction
 
 
 def filtered_run(vessel, duration, kind, seed=None):
