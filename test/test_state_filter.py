@@ -286,10 +286,12 @@ RUN_AVERAGE_NIS_STATUS = {
                         "sample's noise and the next prediction cancels part of the next "
                         '(platform z y^2/S 0.75; its prediction error correlates -0.28 with '
                         "the reading's noise). antialias_noise='state' carries it "
-                        '(docs/estimator.md)',
+                        '(docs/estimator.md); over 16 runs 0.954 in [0.914, 0.993] '
+                        '(item 20)',
     'wamv16': 'per-run NIS / dim 0.934-1.018, mean 0.968 in [0.943, 0.994]: the coloured IMU '
               'noise, as on the rescue catamaran (the z accelerometers read below their '
-              'predicted variance)',
+              'predicted variance); over 16 runs (seeds 1-16) 0.981 in [0.950, 1.012], so '
+              'at the edge of what 8 runs resolve (docs/estimator.md item 20)',
     'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
                          'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
                          'spread 4 times the innovations: the never-wet keels and the skid '
