@@ -1388,8 +1388,8 @@ def test_contacts_the_gaussian_puts_out_of_the_water_are_held_dry():
     worse for it. Off by default (CONTACT_GATE, docs/estimator.md item 19)."""
     from sealab_ros.core import state_ukf
     from sealab_ros.core.integrators import Integrator
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 15.0,
-                                                                    seed=1)
+    run = seeded_run('sealab_three_wing', 15.0, seed=1)
+    model, result = run.model, run.result
     keels = np.array(['keel' in name for name in model.contact_names])
     assert keels.sum() == 3 and np.all(model.con_lift_off)
     # The core's forces: a keel held dry pushes as a keel out of the water, the others as
@@ -1411,10 +1411,7 @@ def test_contacts_the_gaussian_puts_out_of_the_water_are_held_dry():
     figures = {}
     for gate in (1e-4, None):
         options = {} if gate is None else {'contact_gate': gate}
-        filt, _, _ = state_ukf.make_state_filter(
-            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std,
-            sea_ramp_time=sc.ramp_time, **options)
+        filt, sensors, _, _ = trial_filter(run, 'ukf', **options)
         held = []
         step = filt.step
 
@@ -1424,9 +1421,6 @@ def test_contacts_the_gaussian_puts_out_of_the_water_are_held_dry():
                         else filt.held_dry.copy())
             return x
         filt.step = counted
-        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                    stroke_noise_std=sc.stroke_noise_std,
-                                    stroke_range=(filt.stroke_low, filt.stroke_high))
         out = sf.run_filter_offline(filt, result, sensors)
         held = np.array(held)[result.t >= 8.0]
         errors = [out.rms_error(model.n + model.dof_index(d), 8.0)
@@ -1442,9 +1436,7 @@ def test_contacts_the_gaussian_puts_out_of_the_water_are_held_dry():
     assert all(g < f for g, f in zip(gated, free)), (gated, free)
     for bad in (-0.1, 1.5, float('nan')):
         with pytest.raises(InputError, match='contact_gate'):
-            state_ukf.make_state_filter(model, dt, design_u, design_ud, sc.internal_dt,
-                                        kind='ukf', mounts=mounts, imu=sc.imu_preset,
-                                        contact_gate=bad)
+            trial_filter(run, 'ukf', contact_gate=bad)
 
 
 def test_the_estimator_filter_is_chosen_by_the_vessel_or_pinned_by_the_scenario():
