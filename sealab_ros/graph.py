@@ -97,6 +97,10 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
         plant_params['recorder_node'] = RECORDER_READER_NODE
         plant_params['recorded_topics'] = _yaml_list(
             _published_by_others(scenario, model, displacement, displacement_topic))
+    est = estimator_settings(scenario, model)
+    plant_params['loop_readers'] = _yaml_list(_loop_readers(
+        scenario, model, est, extra,
+        displacement if displacement is not None else scenario.displacement))
     specs = [
         NodeSpec('wave_generator', NODE_MODULES['wave_generator'],
                  args('wave_generator', {'time_mode': mode})),
@@ -108,16 +112,19 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
         specs.append(NodeSpec(name, NODE_MODULES['imu_sensor'],
                               args(name, {'mount': mount}) + ['-r', f'__node:={name}'],
                               respawn=respawn))
-    est = estimator_settings(scenario, model)
     if est['cabin_imu'] and est['unsprung_imu']:
         est_params = {}
         if mode != 'lockstep':
             period = scenario.control_every * scenario.internal_dt
             est_params['max_wait_periods'] = math.ceil(REAL_TIME_INPUT_SKEW / period - 1e-9)
+        # Named in the arguments, as the plant's loop_readers name them: ros2 launch names a
+        # node after its spec (truth_state_estimator in a truth graph) where none is given.
         specs.append(NodeSpec('state_estimator', NODE_MODULES['state_estimator'],
-                              args('state_estimator', est_params), respawn=respawn))
+                              args('state_estimator', est_params) + node_name('state_estimator'),
+                              respawn=respawn))
     specs.append(NodeSpec('damper_controller', NODE_MODULES['damper_controller'],
-                          args('damper_controller'), respawn=respawn))
+                          args('damper_controller') + node_name('damper_controller'),
+                          respawn=respawn))
     section = displacement if displacement is not None else scenario.displacement
     if section:
         missing = [m for m in section['mounts'] if m not in (scenario.imus or model.mount_names)]
@@ -130,7 +137,7 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
                               args('displacement_estimator', {
                                   'mounts': _yaml_list(section['mounts']),
                                   'names': _yaml_list(section.get('names', section['mounts']))})
-                              + remap))
+                              + remap + node_name('displacement_estimator')))
     specs += truth_specs
     # The bag holds this graph's topics (and its truth graph's), not another graph's on the
     # same ROS domain.
@@ -161,6 +168,35 @@ def _published_by_others(scenario, model, displacement, displacement_topic):
     if (displacement if displacement is not None else scenario.displacement):
         published.append(displacement_topic or topics.DISPLACEMENT)
     return published
+
+
+def node_name(name):
+    """The ROS arguments that give a node its name."""
+    return ['-r', f'__node:={name}']
+
+
+def _loop_readers(scenario, model, est, extra, displacement_section):
+    """'node:topic' for what the plant's t = 0 waits on beyond the IMU nodes and the
+    controller's publisher: every input subscription of the estimator, the controller and the
+    displacement estimator (node names as the nodes name themselves, = their spec names)."""
+    readers = []
+    if est['cabin_imu'] and est['unsprung_imu']:
+        options = {**est, **extra.get('state_estimator', {})}
+        if options['filter'] == 'heave':
+            mounts = [options['cabin_imu'], options['unsprung_imu']]
+        else:
+            mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
+        readers += [f'state_estimator:{topics.imu_measured(m)}' for m in mounts]
+        readers.append(f'state_estimator:{topics.STROKE_SENSORS}')
+    if extra.get('damper_controller', {}).get('source', 'estimate') == 'estimate':
+        inputs = [topics.ESTIMATE_ODOM, topics.ESTIMATE_SUSPENSION]
+    else:
+        inputs = [topics.body_odom(model.spec.cabin), topics.SUSPENSION]
+    readers += [f'damper_controller:{topic}' for topic in inputs]
+    if displacement_section:
+        readers += [f'displacement_estimator:{topics.imu_measured(m)}'
+                    for m in displacement_section['mounts']]
+    return readers
 
 
 def _yaml_list(items):

@@ -53,6 +53,16 @@ def truth(bag_path, topic):
     return cols
 
 
+def last_counters(bag_path, node):
+    """The last /diagnostics values the bag holds of ``node`` (a dict of strings)."""
+    values = {}
+    for _, _, _, msg in open_bag(bag_path).messages(['/diagnostics']):
+        for status in msg.status:
+            if status.name.split(':')[0] == node:
+                values = {kv.key: kv.value for kv in status.values}
+    return values
+
+
 @pytest.fixture
 def env():
     return ros_env(next_domain_id())
@@ -244,9 +254,8 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     """The jumping three-wing craft's loop over DDS: three IMUs, the UKF (filter:=auto), the
     sea-hook controller and the plant's lift-off contacts, against the same law closed loop in
     the core, on the same first 10 s of sealab_sea_hook's sea (`--duration` cuts it in both).
-    Measured: graph 0.5360 g, core 0.5214 g (2.8 %; the UKF in the graph starts on the
-    first stamp the plant publishes, the core's on t = 0). Before the filters read the IMU
-    sample at a damper switch with the damping before it: 0.5646 and 0.5491 g."""
+    Measured: graph 0.6461 g, core 0.6365 g (1.5 %; the UKF in the graph starts on the
+    first stamp the plant publishes, the core's on t = 0)."""
     import json
     from sealab_ros.cli import main
     code, output = sealab_run('sealab_sea_hook', os.path.join(tmp_path, 'graph'), env,
@@ -255,6 +264,15 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     bag = os.path.join(tmp_path, 'graph', 'run.mcap')
     efforts = np.asarray(open_bag(bag).columns('/damper/command')['effort'])
     assert efforts.min() < 1100.0 and efforts.max() > 19000.0  # over the 1-20 kN s/m range
+    # Every stamp estimated, none answered by the controller's stale fallback (its one stale
+    # command comes after the plant's last period). CI read 0.5711 g against 0.6365 g when
+    # the plant's t = 0 did not wait for the estimator: the estimator came up late, the
+    # fallback answered the first stamps and the UKF started later (0.6578 g with it held
+    # back 6 s here, 4 fallbacks); t = 0 now waits for the plant's loop_readers.
+    periods = int(round(10.0 / 0.005))
+    estimates = np.asarray(open_bag(bag).columns('/estimate/odom')['stamp'])
+    assert np.array_equal(np.round(estimates / 0.005), np.arange(periods)), output[-4000:]
+    assert int(last_counters(bag, 'damper_controller').get('stale', 0)) <= 1, output[-4000:]
     assert main(['simulate', 'sealab_sea_hook', '--duration', '10',
                  '--out', os.path.join(tmp_path, 'core')]) == 0
     with open(os.path.join(tmp_path, 'core', 'summary.json')) as handle:
@@ -270,5 +288,5 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     # CI read 0.6407 g (d6834ce) and 0.6442 g (a66db67) where runs here read 0.5360 g: the
     # estimator took the newest damper command on arrival, so a step used the command of the
     # stamp before or not by scheduling (docs/estimator.md item 7). It now takes the damping
-    # the plant reports with each stroke reading, by stamp; the graph is deterministic.
+    # the plant reports with each stroke reading, by stamp.
     assert graph == pytest.approx(core, rel=0.10)

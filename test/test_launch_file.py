@@ -78,3 +78,37 @@ def test_launch_file_respawns_with_keep_going_and_gives_the_recorder_time(monkey
     values['keep_going'] = 'false'
     nodes = {a.kwargs['name']: a.kwargs for a in module._graph(None) if 'executable' in a.kwargs}
     assert not any(kwargs.get('respawn') for kwargs in nodes.values())
+
+
+def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(monkeypatch):
+    """The plant's t = 0 waits until the estimator reads every IMU and the stroke sensors and
+    the controller reads the estimate; each node named in loop_readers runs under that name
+    in both launchers (sealab run and ros2 launch)."""
+    import yaml
+    from sealab_ros.nodes import damper_controller, state_estimator
+    module, _ = load_launch_module(monkeypatch)
+    _, _, specs = graph_nodes('sealab_sea_hook', bag='/tmp/x.mcap')
+    by_name = {spec.name: spec for spec in specs}
+    params, _, _, _ = module._split_ros_args(by_name['vessel_plant'].ros_args)
+    readers = params['loop_readers']
+    readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
+    assert readers == [
+        'state_estimator:imu/hull_imu', 'state_estimator:imu/skid_front_imu',
+        'state_estimator:imu/skid_rear_imu', 'state_estimator:sensors/stroke',
+        'damper_controller:estimate/odom', 'damper_controller:estimate/suspension']
+    for node in {reader.split(':')[0] for reader in readers}:
+        _, _, name, _ = module._split_ros_args(by_name[node].ros_args)
+        assert name == node
+    assert state_estimator.NODE_NAME == 'state_estimator'
+    assert damper_controller.NODE_NAME == 'damper_controller'
+    # A controller on the truth reads the cabin's odometry and the suspension truth instead.
+    _, _, specs = graph_nodes('default', extra_params={'damper_controller': {'source': 'truth'}})
+    params, _, _, _ = module._split_ros_args(specs[1].ros_args)
+    readers = params['loop_readers']
+    readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
+    assert readers[-2:] == ['damper_controller:plant/platform/odom',
+                            'damper_controller:plant/suspension']
+    assert readers[:-2] == ['state_estimator:imu/platform_imu',
+                            'state_estimator:imu/pontoon_left_imu',
+                            'state_estimator:imu/pontoon_right_imu',
+                            'state_estimator:sensors/stroke']

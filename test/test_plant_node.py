@@ -89,10 +89,11 @@ class SeaAndController:
                                                  effort=effort))
 
 
-def run_lockstep_plant(monkeypatch, path, make_helper):
+def run_lockstep_plant(monkeypatch, path, make_helper, plant_args=(), late=None):
     """Run the plant in lockstep on scenario ``path`` to its end, against the in-test node
     that ``make_helper()`` builds once rclpy is up on a domain of its own; returns (helper,
-    the plant's RunningProcess, exited 0)."""
+    the plant's RunningProcess, exited 0). ``late``: (seconds, make_node) builds a second
+    in-test node that long after the plant started, spun with the helper."""
     env = ros_env(next_domain_id())
     use_dds_env(monkeypatch, env)
     rclpy.init()
@@ -103,17 +104,26 @@ def run_lockstep_plant(monkeypatch, path, make_helper):
     spinning.start()
     plant = RunningProcess(
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args',
-         '-p', f'scenario:={path}', '-p', 'time_mode:=lockstep', '-p', 'command_timeout:=20.0'],
+         '-p', f'scenario:={path}', '-p', 'time_mode:=lockstep', '-p', 'command_timeout:=20.0',
+         # the helper reads this mount's truth; the scenario's others have no reader here
+         '-p', "loop_imus:=['platform_imu']", *plant_args],
         env=env, cwd=REPO_ROOT)
+    late_node = None
     try:
         assert wait_for(lambda: helper.blocks.get_subscription_count() > 0, 30.0)
         helper.publish_blocks(helper.lead)
+        if late is not None:
+            time.sleep(late[0])
+            late_node = late[1]()
+            executor.add_node(late_node.node)
         assert plant.wait(timeout=90.0) == 0, plant.text()
         time.sleep(0.5)
     finally:
         plant.cleanup()
         executor.shutdown()
         helper.node.destroy_node()
+        if late_node is not None:
+            late_node.node.destroy_node()
         rclpy.try_shutdown()
     return helper, plant
 
@@ -153,6 +163,42 @@ def test_plant_in_lockstep_equals_offline_core_run(tmp_path, monkeypatch):
     assert np.array_equal(node_z, offline(lag=True)[idx])
     assert not np.allclose(node_z, offline(lag=False)[idx], rtol=0, atol=1e-9)
     assert np.std(node_z) > 1e-4
+
+
+class LateStrokeReader:
+    """In-test node named as a graph's estimator, subscribing to the stroke sensors late."""
+
+    def __init__(self):
+        self.node = rclpy.create_node('late_estimator')
+        self.stamps = []
+        self.node.create_subscription(
+            JointState, topics.STROKE_SENSORS,
+            lambda msg: self.stamps.append(topics.stamp_ns(msg.header.stamp)), RELIABLE_QOS)
+
+
+def test_lockstep_start_waits_for_the_loop_readers(tmp_path, monkeypatch):
+    """A reader named in loop_readers that subscribes 3 s after everything else still gets
+    every period's stroke reading from t = 0: the plant's t = 0 waited for it (a graph's
+    estimator that came up late had the first stamps answered by the controller's stale
+    fallback)."""
+    path = short_scenario(tmp_path, duration=0.5)
+    scenario = load_scenario(path)
+    model = scenario.model()
+    readers = []
+
+    def make_reader():
+        readers.append(LateStrokeReader())
+        return readers[-1]
+    helper, plant = run_lockstep_plant(
+        monkeypatch, path, lambda: SeaAndController(scenario, model.sus_c.copy()),
+        plant_args=('-p', "loop_readers:=['late_estimator:sensors/stroke']"),
+        late=(3.0, make_reader))
+    periods = scenario.control_periods
+    period_ns = int(round(scenario.control_every * scenario.internal_dt * 1e9))
+    assert readers[0].stamps == [k * period_ns for k in range(periods)], plant.text()
+    assert len(helper.imu) == periods
+    assert 'starting before' not in plant.text() and 'starting without' not in plant.text(), \
+        plant.text()
 
 
 class SeaAndControllerWithMischief(SeaAndController):
@@ -235,7 +281,16 @@ def test_params_files_load_and_bad_values_stop_the_node():
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p',
          'scenario:=default', '-p', "loop_imus:=['platform_imu', 'mast_imu']"],
         env=env, cwd=REPO_ROOT)
+    bad_reader = RunningProcess(
+        [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p',
+         'scenario:=default', '-p', "loop_readers:=['state_estimator']"],
+        env=env, cwd=REPO_ROOT)
     try:
+        assert bad_reader.wait(timeout=60.0) == 2, bad_reader.text()
+        err = bad_reader.text('err')
+        assert "parameter loop_readers = 'state_estimator'" in err and "'node:topic'" in err, \
+            err
+        assert 'Traceback' not in err
         assert good.wait(timeout=60.0) == 0, good.text()
         assert "'wave_timeouts': 10" in good.text()      # ran alone: every block missing
         assert bad.wait(timeout=60.0) == 2, bad.text()
@@ -246,5 +301,5 @@ def test_params_files_load_and_bad_values_stop_the_node():
         assert "parameter loop_imus = ['mast_imu']" in err and 'platform_imu' in err, err
         assert 'Traceback' not in err
     finally:
-        for process in (good, bad, unknown_mount):
+        for process in (good, bad, unknown_mount, bad_reader):
             process.cleanup()

@@ -9,3 +9,5 @@ vessel_plant:
     duration: 0.0              # s; 0 = the scenario's
     subscriber_timeout: 30.0   # s (wall) bound of the wait for the loop before t = 0
     loop_imus: ['scenario']    # IMU mounts that must have a reader first ('scenario': its imus)
+    loop_readers: ['']         # 'node:topic' pairs that must have subscribed first (the graph
+                               # lists its estimator's and controller's inputs)

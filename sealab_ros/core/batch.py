@@ -1302,7 +1302,8 @@ def plot_distribution(frame, sweep, metric, out_dir):
     runs = f'{counts[0]}' if len(counts) == 1 else f'{counts[0]}-{counts[-1]}'
     fig, ax = plt.subplots(figsize=(7.5, 1.2 + 0.4 * len(groups)))
     y = np.arange(len(groups))[::-1]
-    ax.boxplot(data, positions=y, vert=False, whis=(5, 95), showfliers=False, widths=0.5)
+    ax.boxplot(data, positions=y, orientation='horizontal', whis=(5, 95), showfliers=False,
+               widths=0.5)
     rng = np.random.default_rng(0)      # jitter only: the dots are the runs themselves
     for yi, d in zip(y, data):
         ax.plot(d, yi + rng.uniform(-0.15, 0.15, d.size), '.', color='tab:blue', alpha=0.5,

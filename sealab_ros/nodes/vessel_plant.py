@@ -11,7 +11,11 @@ rate the truth of every body, the suspensions and the water contacts (see topics
 Time modes:
 - ``lockstep``: period p is integrated only after the damper command stamped t_p has arrived
   (bounded wait ``command_timeout``, counted as a timeout when it expires, then the previous
-  command holds). A run is then deterministic for a seed and as fast as the graph allows.
+  command holds). A run is then deterministic for a seed and as fast as the graph allows,
+  once t = 0 waits for the whole loop: the IMU nodes (``loop_imus``), the controller, and the
+  ``loop_readers`` (``node:topic``; the graph lists its estimator's and controller's inputs).
+  A loop started before its estimator subscribed had the controller answer the first stamps
+  with its stale fallback and the estimator start late, by start-up timing.
 - ``sim``: simulated time paced at ``real_time_factor`` against the wall clock; the latest
   command holds, for at most ``command_stale_timeout`` wall seconds: then (a controller that
   died) the vessel's nominal passive damping applies until commands come back (counted
@@ -105,6 +109,10 @@ PARAMS = [
     ParamSpec('loop_imus', ['scenario'], 'string_array',
               "lockstep/real: the IMU mounts whose truth must have a reader before t = 0; "
               "['scenario']: the scenario's imus (every mount if it lists none), ['']: none"),
+    ParamSpec('loop_readers', [''], 'string_array',
+              "lockstep/real: 'node:topic' pairs, each node (in this namespace) subscribed to "
+              "its topic before t = 0: the graph's estimator and controller, so that the "
+              "loop's first stamps reach them; ['']: none"),
     ParamSpec('drive_timeout', 30.0, 'double',
               'lockstep wait for a plant/drive sample of a driven dof (wall s)', low=0.001,
               high=600.0, unit='s'),
@@ -112,6 +120,9 @@ PARAMS = [
 # After the outputs are matched, the recorder's other subscriptions (waves, estimates) come
 # from the same discovery pass: give it this much more wall time.
 RECORDER_SETTLE = 1.5
+# After the loop readers are seen here, the other nodes' publishers (the IMUs feeding the
+# estimator) match them from the same discovery pass: give them this much more wall time.
+LOOP_SETTLE = 0.5
 # A wave block's times must be its period's internal steps to this (s).
 BLOCK_TIME_TOLERANCE = 1e-6
 # A damper command stamped further ahead of the period being run is refused (as the
@@ -203,6 +214,7 @@ class VesselPlant(SealabNode):
         self.pub_imu = {m: self.create_publisher(Imu, topics.imu_truth(m), RELIABLE_QOS)
                         for m in self.model.mount_names}
         self.loop_imus = self._loop_imus(p['loop_imus'])
+        self.loop_readers = self._loop_readers(p['loop_readers'])
         self.get_logger().info(
             f'{self.model.name}: {self.n_periods} periods of {self.period * 1e3:g} ms, '
             f'{self.m} internal steps each, mode {self.mode}')
@@ -421,6 +433,27 @@ class VesselPlant(SealabNode):
                              f"{list(self.model.mount_names)}, ['scenario'] or ['']")
         return names
 
+    def _loop_readers(self, entries):
+        """The (node, resolved topic) pairs of the loop_readers parameter."""
+        pairs = []
+        for entry in (e for e in entries if e):
+            node, sep, topic = entry.partition(':')
+            if not sep or not node or not topic or ':' in topic:
+                raise InputError(f'node {self.get_fully_qualified_name()}',
+                                 'parameter loop_readers', entry,
+                                 "entries 'node:topic' (a node name of this namespace and a "
+                                 "topic it subscribes to, e.g. 'state_estimator:sensors/stroke')"
+                                 ", or [''] for none")
+            pairs.append((node, self.resolve_topic_name(topic)))
+        return pairs
+
+    def _unmatched_readers(self):
+        """The loop_readers pairs whose node has not subscribed to its topic yet."""
+        namespace = self.get_namespace()
+        return [f'{node}:{topic}' for node, topic in self.loop_readers if not any(
+            info.node_name == node and info.node_namespace == namespace
+            for info in self.get_subscriptions_info_by_topic(topic))]
+
     def _loop_matched(self):
         """Lockstep/real: the graph's IMUs read the sensors and a controller is there to
         answer (a graph without IMU nodes passes loop_imus [''], or this waits its timeout)."""
@@ -436,6 +469,28 @@ class VesselPlant(SealabNode):
             while not self._loop_matched() and time.monotonic() < deadline \
                     and not self._stop.is_set():
                 time.sleep(0.05)
+            if not self._loop_matched():
+                missing = [self.pub_imu[m].topic_name for m in self.loop_imus
+                           if self.pub_imu[m].get_subscription_count() == 0]
+                if self._command_sub.get_publisher_count() == 0:
+                    missing.append(self._command_sub.topic_name + ' (a publisher)')
+                self.get_logger().warn(
+                    f'starting without the loop after {self.subscriber_timeout:g} s: nothing '
+                    f'on {missing}')
+            # A controller answers a stamp its estimator never saw with its stale fallback
+            # (0.5 s wall later), and the estimator then starts stamps late: a lockstep run of
+            # sealab_sea_hook read 0.571 g where one with the estimator up in time reads 0.646.
+            unmatched = self._unmatched_readers()
+            waited = bool(unmatched)
+            while unmatched and time.monotonic() < deadline and not self._stop.is_set():
+                time.sleep(0.05)
+                unmatched = self._unmatched_readers()
+            if unmatched:
+                self.get_logger().warn(
+                    f'starting before {unmatched} subscribed: the loop\'s first stamps may '
+                    'miss them (the controller then answers with its stale fallback)')
+            elif waited:
+                time.sleep(LOOP_SETTLE)
         if self.wait_for_subscribers:
             deadline = time.monotonic() + self.subscriber_timeout
             while any(p.get_subscription_count() == 0 for p in self._outputs()):
