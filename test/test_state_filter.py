@@ -1324,14 +1324,11 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     per unit force of the skid; the keels reach the hull z. The noise counts in proportion to
     the sigma points in which the contact is wet, and the filter is better for it."""
     from sealab_ros.core import state_ukf
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_three_wing', 20.0,
-                                                                    seed=3)
-    filters = {}
-    for label, options in (('rough', {}), ('exact', {'probe_roughness': 0.0})):
-        filt, _, _ = state_ukf.make_state_filter(
-            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, **options)
-        filters[label] = filt
+    run = seeded_run('sealab_three_wing', 20.0, seed=3)
+    sc, model, result, dt, mounts, design_u, design_ud = run
+    trials = {label: trial_filter(run, 'ukf', told_of_ramp=False, **options)[:2]
+              for label, options in (('rough', {}), ('exact', {'probe_roughness': 0.0}))}
+    filters = {label: filt for label, (filt, _) in trials.items()}
     filt = filters['rough']
     assert np.all(filt.probe_roughness > 2.0)          # m/s, the short waves at 25 m/s
     damping = model.con_c0 + model.con_c_u * model.reference_speed
@@ -1364,10 +1361,7 @@ def test_the_rate_roughness_is_noise_of_a_wet_contacts_readings():
     # noise is the better one, in the heave, the heave rate and its consistency.
     cabin = model.dof_index(model.spec.cabin + '.heave')
     figures = {}
-    for label, f in filters.items():
-        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                    stroke_noise_std=sc.stroke_noise_std,
-                                    stroke_range=(f.stroke_low, f.stroke_high))
+    for label, (f, sensors) in trials.items():
         out = sf.run_filter_offline(f, result, sensors)
         sel = result.t >= 8.0
         figures[label] = (out.rms_error(cabin, 8.0), out.rms_error(model.n + cabin, 8.0),
@@ -1492,18 +1486,13 @@ def test_the_ukf_told_of_the_sea_ramp_does_not_expect_crests_that_are_not_there(
     there yet and rises off the truth, an offset that outlasts the ramp; told of the ramp
     (sea_ramp_time, as the estimator node is) it does not."""
     from sealab_ros.core import state_ukf
-    sc, model, result, dt, mounts, design_u, design_ud = seeded_run('sealab_cruise', 15.0,
-                                                                    seed=3)
+    run = seeded_run('sealab_cruise', 15.0, seed=3)
+    sc, model, result, dt, mounts, design_u, design_ud = run
     assert sc.ramp_time == 5.0
     errors = {}
     for ramp in (0.0, sc.ramp_time):
-        filt, _, _ = state_ukf.make_state_filter(
-            model, dt, design_u, design_ud, sc.internal_dt, kind='ukf', mounts=mounts,
-            imu=sc.imu_preset, stroke_noise_std=sc.stroke_noise_std, sea_ramp_time=ramp)
+        filt, sensors, _, _ = trial_filter(run, 'ukf', told_of_ramp=bool(ramp))
         assert filt.sea_ramp_time == ramp
-        sensors = sf.SensorEmulator(model, 1.0 / dt, mounts, sc.imu_preset, seed=sc.seed,
-                                    stroke_noise_std=sc.stroke_noise_std,
-                                    stroke_range=(filt.stroke_low, filt.stroke_high))
         out = sf.run_filter_offline(filt, result, sensors)
         error = result.q[:, 0] - out.x[:, 0]
         errors[ramp] = (float(np.sqrt(np.mean(error[result.t < 5.0] ** 2))),
