@@ -223,11 +223,9 @@ def test_heave_estimator_refuses_a_finite_but_absurd_stroke():
     assert np.all(np.isfinite(estimator.filter.x)), estimator.filter.x
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason=(
-    'heave_filter (not to be edited now) converts a reading with float() unguarded: an int '
-    'beyond float range (only from a direct caller; a ROS message field is a float64) raises '
-    'OverflowError, not InputError'))
 def test_heave_estimator_refuses_an_int_beyond_float_range():
+    # float(10 ** 400) raised OverflowError from the filter, not the InputError a caller
+    # catches (only from a direct caller: a ROS message field is a float64).
     estimator = HeaveEstimator(HeaveFilter(PERIOD_NS * 1e-9, 0.1, 0.001, 0.5), PERIOD_NS, 2)
     for name in ('cabin', 'unsprung'):
         estimator.add(0, name, 9.8)
@@ -236,6 +234,10 @@ def test_heave_estimator_refuses_an_int_beyond_float_range():
     except InputError:
         pass
     assert np.all(np.isfinite(estimator.filter.x))
+    with pytest.raises(InputError, match='stroke'):
+        HeaveFilter(PERIOD_NS * 1e-9, 0.1, 0.001, 0.5).step(0.0, 9.8, 9.8, 10 ** 400)
+    with pytest.raises(InputError, match='f_cabin'):
+        HeaveFilter(PERIOD_NS * 1e-9, 0.1, 0.001, 0.5).step(0.0, 'nine', 9.8, 0.0)
 
 
 ARRAYS = st.one_of(

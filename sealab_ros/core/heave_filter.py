@@ -99,6 +99,19 @@ def missing_input_noise(dt, std=MISSING_ACCEL_STD):
     return (std * std) * (g @ g.T)
 
 
+def _finite(name, value, unit, optional=True):
+    """``value`` as a finite float, or InputError naming it (an int beyond the float range
+    overflows in float(), a string or an array does not convert)."""
+    try:
+        number = float(value)
+    except (OverflowError, TypeError, ValueError):
+        number = None
+    if number is None or not math.isfinite(number):
+        raise InputError(_SOURCE, name, value, f'must be a finite number ({unit})'
+                         + (' or None' if optional else ''))
+    return number
+
+
 class HeaveFilter:
     """Cabin and unsprung heave (and their rates) from two IMUs and one stroke sensor.
 
@@ -176,20 +189,15 @@ class HeaveFilter:
         nothing to predict from); later calls predict from the previous ``t`` first, which
         must be earlier by at most MAX_STEP seconds.
         """
-        t = float(t)
+        t = _finite('t', t, 's', optional=False)
         accel = []
         for name, value in (('f_cabin', f_cabin), ('f_unsprung', f_unsprung)):
             if value is None:
                 accel.append(None)
                 continue
-            value = float(value)
-            if not math.isfinite(value):
-                raise InputError(_SOURCE, name, value, 'must be finite (m/s^2) or None')
-            accel.append(value - self.gravity)
+            accel.append(_finite(name, value, 'm/s^2') - self.gravity)
         if stroke is not None:
-            stroke = float(stroke)
-            if not math.isfinite(stroke):
-                raise InputError(_SOURCE, 'stroke', stroke, 'must be finite (m) or None')
+            stroke = _finite('stroke', stroke, 'm')
         if self.t is not None:
             dt = t - self.t
             if not 0.0 < dt <= MAX_STEP:
