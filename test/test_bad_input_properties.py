@@ -269,17 +269,13 @@ def test_damper_laws_work_or_refuse_bad_states(law, params, arrays):
     assert np.all(np.isfinite(c)) and np.all(c >= c_min) and np.all(c <= c_max), c
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason=(
-    "damper_laws (not to be edited now): DamperState's _finite_vector catches TypeError and "
-    'ValueError of float(), not OverflowError: an int beyond float range (a direct caller only; '
-    'the controller builds float arrays from message fields) escapes as OverflowError'))
 def test_damper_state_refuses_an_int_beyond_float_range():
-    try:
+    # It escaped as OverflowError (a direct caller only: the controller builds float arrays
+    # from message fields).
+    with pytest.raises(InputError, match='stroke'):
         DamperState(stroke=[10 ** 400, 0.0], stroke_rate=[0.0, 0.0],
                     sprung_velocity=[0.0, 0.0], unsprung_velocity=[0.0, 0.0],
                     sprung_acceleration=[0.0, 0.0])
-    except InputError:
-        pass
 
 
 @settings(max_examples=100, **SETTINGS)

@@ -833,7 +833,7 @@ def _finite_vector(source, field, value):
     """Return value as a finite 1-D float array, else raise InputError."""
     try:
         array = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):   # OverflowError: an int beyond float range
         raise InputError(source, field, value, 'must be a 1-D array of finite numbers') from None
     if array.ndim != 1:
         raise InputError(source, field, array.shape, 'must be a 1-D array of finite numbers')
