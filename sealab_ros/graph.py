@@ -42,6 +42,13 @@ NODE_MODULES = {
 }
 TRUTH_PREFIX = 'truth_'   # launcher names of the measured-in truth graph's nodes
 MEASURED_IN_DRIVE_TIMEOUT = 300.0   # wall s: the truth graph must simulate a window first
+#: Lockstep's wall-clock timeouts (s): the controller's stale fallback and the plant's hold of
+#: the previous command. Simulated time stands still while they run, so they only have to
+#: tell a dead peer from a stalled one: the nodes' defaults (0.5 and 2 s) are for sim and
+#: real time. CI of a091a21 saw a 512 ms sensor-to-command stall on a loaded machine; the
+#: fallback then answered a stamp of the sea-hook graph in the middle of the run.
+LOCKSTEP_STALE_TIMEOUT = 3.0
+LOCKSTEP_COMMAND_TIMEOUT = 6.0
 
 
 def normalise_namespace(namespace):
@@ -77,6 +84,10 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
     # The plant's start waits for exactly the IMU nodes this graph launches.
     plant_params = {'time_mode': mode,
                     'loop_imus': _yaml_list(scenario.imus or model.mount_names)}
+    controller_params = {}
+    if mode == 'lockstep':
+        plant_params['command_timeout'] = LOCKSTEP_COMMAND_TIMEOUT
+        controller_params['stale_timeout'] = LOCKSTEP_STALE_TIMEOUT
     if duration and float(duration) > scenario.duration + 1e-9:
         # The wave generator's sea record is the scenario's length: beyond it the plant would
         # wait wave_timeout for every period.
@@ -123,7 +134,8 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
                               args('state_estimator', est_params) + node_name('state_estimator'),
                               respawn=respawn))
     specs.append(NodeSpec('damper_controller', NODE_MODULES['damper_controller'],
-                          args('damper_controller') + node_name('damper_controller'),
+                          args('damper_controller', controller_params)
+                          + node_name('damper_controller'),
                           respawn=respawn))
     section = displacement if displacement is not None else scenario.displacement
     if section:

@@ -343,7 +343,12 @@ def with_relays(specs):
     for spec in specs:
         if spec.name == 'state_estimator':
             spec = spec.__class__(spec.name, spec.target, tuple(spec.ros_args) + tuple(remaps))
-            second = [a.replace('filter:=heave', 'filter:=state') for a in spec.ros_args]
+            args = list(spec.ros_args)
+            # Its own node name: the graph names the estimator in its arguments, and the
+            # first __node remap is the one that counts.
+            named = args.index('__node:=state_estimator')
+            del args[named - 1:named + 1]
+            second = [a.replace('filter:=heave', 'filter:=state') for a in args]
             out.append(spec.__class__('state_estimator_state', spec.target, tuple(second) + (
                 '-r', '__node:=state_estimator_state',
                 '-r', f'estimate/odom:={STATE_FILTER_OUT}/estimate/odom',

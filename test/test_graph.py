@@ -272,7 +272,10 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     periods = int(round(10.0 / 0.005))
     estimates = np.asarray(open_bag(bag).columns('/estimate/odom')['stamp'])
     assert np.array_equal(np.round(estimates / 0.005), np.arange(periods)), output[-4000:]
+    # CI of a091a21 had one inside the run after a 512 ms stall of the loop (the fallback's
+    # 0.5 s then): lockstep graphs now run the controller at a 3 s stale timeout.
     assert int(last_counters(bag, 'damper_controller').get('stale', 0)) <= 1, output[-4000:]
+    assert last_counters(bag, 'vessel_plant').get('timeouts') == '0', output[-4000:]
     assert main(['simulate', 'sealab_sea_hook', '--duration', '10',
                  '--out', os.path.join(tmp_path, 'core')]) == 0
     with open(os.path.join(tmp_path, 'core', 'summary.json')) as handle:

@@ -101,6 +101,14 @@ def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(
         assert name == node
     assert state_estimator.NODE_NAME == 'state_estimator'
     assert damper_controller.NODE_NAME == 'damper_controller'
+    # Lockstep's wall-clock timeouts only tell a dead peer from a stalled one: seconds, not
+    # the sim/real defaults (a 512 ms stall had the fallback answer a stamp mid-run).
+    controller, _, _, _ = module._split_ros_args(by_name['damper_controller'].ros_args)
+    assert float(controller['stale_timeout']) == 3.0 and float(params['command_timeout']) == 6.0
+    _, _, sim_specs = graph_nodes('sealab_sea_hook', time_mode='sim')
+    for spec in sim_specs:
+        sim_params, _, _, _ = module._split_ros_args(spec.ros_args)
+        assert 'stale_timeout' not in sim_params and 'command_timeout' not in sim_params
     # A controller on the truth reads the cabin's odometry and the suspension truth instead.
     _, _, specs = graph_nodes('default', extra_params={'damper_controller': {'source': 'truth'}})
     params, _, _, _ = module._split_ros_args(specs[1].ros_args)
