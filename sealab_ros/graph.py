@@ -191,7 +191,9 @@ def _loop_readers(scenario, model, est, extra, displacement_section):
     """'node:topic' for what the plant's t = 0 waits on beyond the IMU nodes and the
     controller's publisher: every input subscription of the estimator, the controller and the
     displacement estimator (node names as the nodes name themselves, = their spec names)."""
-    readers = []
+    # The IMU nodes read the plant's truth: the plant's writer must have matched each (the
+    # recorder's match alone let t = 0 go before one IMU node could read it).
+    readers = [f'imu_{m}:{topics.imu_truth(m)}' for m in (scenario.imus or model.mount_names)]
     if est['cabin_imu'] and est['unsprung_imu']:
         options = {**est, **extra.get('state_estimator', {})}
         if options['filter'] == 'heave':

@@ -93,6 +93,9 @@ def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(
     readers = params['loop_readers']
     readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
     assert readers == [
+        'imu_hull_imu:plant/imu_truth/hull_imu',
+        'imu_skid_front_imu:plant/imu_truth/skid_front_imu',
+        'imu_skid_rear_imu:plant/imu_truth/skid_rear_imu',
         'state_estimator:imu/hull_imu', 'state_estimator:imu/skid_front_imu',
         'state_estimator:imu/skid_rear_imu', 'state_estimator:sensors/stroke',
         'damper_controller:estimate/odom', 'damper_controller:estimate/suspension']
@@ -116,7 +119,7 @@ def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(
     readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
     assert readers[-2:] == ['damper_controller:plant/platform/odom',
                             'damper_controller:plant/suspension']
-    assert readers[:-2] == ['state_estimator:imu/platform_imu',
-                            'state_estimator:imu/pontoon_left_imu',
-                            'state_estimator:imu/pontoon_right_imu',
-                            'state_estimator:sensors/stroke']
+    assert readers[3:-2] == ['state_estimator:imu/platform_imu',
+                             'state_estimator:imu/pontoon_left_imu',
+                             'state_estimator:imu/pontoon_right_imu',
+                             'state_estimator:sensors/stroke']

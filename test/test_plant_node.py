@@ -281,10 +281,10 @@ def test_params_files_load_and_bad_values_stop_the_node():
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p',
          'scenario:=default', '-p', "loop_imus:=['platform_imu', 'mast_imu']"],
         env=env, cwd=REPO_ROOT)
-    bad_reader = RunningProcess(
+    bad_reader = RunningProcess(   # a domain of its own: a plant next to `good`
         [sys.executable, '-m', 'sealab_ros.nodes.vessel_plant', '--ros-args', '-p',
          'scenario:=default', '-p', "loop_readers:=['state_estimator']"],
-        env=env, cwd=REPO_ROOT)
+        env=ros_env(next_domain_id()), cwd=REPO_ROOT)
     try:
         assert bad_reader.wait(timeout=60.0) == 2, bad_reader.text()
         err = bad_reader.text('err')

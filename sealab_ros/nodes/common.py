@@ -478,7 +478,10 @@ def _run_node(node_factory, args, multithreaded):
         raise
     finally:
         _ignore_sigint()  # a second Ctrl-C must not interrupt closing a bag
-        if threading.current_thread() is threading.main_thread():
+        # Not for a node refused at start (none built, nothing published): its exit code is
+        # the answer, and the watchdog's SIGTERM ended one loaded CI run with -15, not 2,
+        # while the interpreter was garbage-collecting.
+        if node is not None and threading.current_thread() is threading.main_thread():
             _arm_teardown_watchdog(program)
         # A spin interrupted between taking a message and running its callback leaves rclpy's
         # handler coroutine un-awaited; Python would warn about it at exit. Harmless.

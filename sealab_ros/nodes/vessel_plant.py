@@ -148,6 +148,9 @@ class VesselPlant(SealabNode):
         self.wait_for_subscribers = p['wait_for_subscribers']
         self.recorder_node = p['recorder_node']
         self.recorded_topics = list(p['recorded_topics'])
+        # Checked before any publisher exists: a refused plant must not count as a second
+        # graph's clock to a plant starting next to it.
+        self.loop_readers = self._loop_readers(p['loop_readers'])
         self.subscriber_timeout = p['subscriber_timeout']
         duration = p['duration'] or self.scenario.duration
         sc = self.scenario
@@ -214,7 +217,6 @@ class VesselPlant(SealabNode):
         self.pub_imu = {m: self.create_publisher(Imu, topics.imu_truth(m), RELIABLE_QOS)
                         for m in self.model.mount_names}
         self.loop_imus = self._loop_imus(p['loop_imus'])
-        self.loop_readers = self._loop_readers(p['loop_readers'])
         self.get_logger().info(
             f'{self.model.name}: {self.n_periods} periods of {self.period * 1e3:g} ms, '
             f'{self.m} internal steps each, mode {self.mode}')
@@ -454,6 +456,29 @@ class VesselPlant(SealabNode):
             info.node_name == node and info.node_namespace == namespace
             for info in self.get_subscriptions_info_by_topic(topic))]
 
+    def _short_readers(self):
+        """This plant's outputs whose writer has matched fewer readers than expected: one per
+        loop_readers entry on the topic, and the recorder's. Seen from the graph a reader may
+        be there before this writer has matched it: CI read /plant/imu_truth/hull_imu matched
+        by the recorder alone at t = 0, the IMU node missed the first sample, and the loop
+        waited for the controller's fallback."""
+        expected = {}
+        for _, topic in self.loop_readers:
+            expected[topic] = expected.get(topic, 0) + 1
+        recorder = 1 if self.wait_for_subscribers and self.recorder_node else 0
+        return [f'{p.topic_name} ({p.get_subscription_count()} of {count + recorder})'
+                for p in self._outputs() if (count := expected.get(p.topic_name, 0))
+                and p.get_subscription_count() < count + recorder]
+
+    def _wait_for_own_readers(self, deadline):
+        """Until every output named in loop_readers has matched its readers (bounded)."""
+        short = self._short_readers()
+        while short and time.monotonic() < deadline and not self._stop.is_set():
+            time.sleep(0.05)
+            short = self._short_readers()
+        if short:
+            self.get_logger().warn(f'starting with outputs short of their readers: {short}')
+
     def _loop_matched(self):
         """Lockstep/real: the graph's IMUs read the sensors and a controller is there to
         answer (a graph without IMU nodes passes loop_imus [''], or this waits its timeout)."""
@@ -481,7 +506,6 @@ class VesselPlant(SealabNode):
             # (0.5 s wall later), and the estimator then starts stamps late: a lockstep run of
             # sealab_sea_hook read 0.571 g where one with the estimator up in time reads 0.646.
             unmatched = self._unmatched_readers()
-            waited = bool(unmatched)
             while unmatched and time.monotonic() < deadline and not self._stop.is_set():
                 time.sleep(0.05)
                 unmatched = self._unmatched_readers()
@@ -489,8 +513,6 @@ class VesselPlant(SealabNode):
                 self.get_logger().warn(
                     f'starting before {unmatched} subscribed: the loop\'s first stamps may '
                     'miss them (the controller then answers with its stale fallback)')
-            elif waited:
-                time.sleep(LOOP_SETTLE)
         if self.wait_for_subscribers:
             deadline = time.monotonic() + self.subscriber_timeout
             while any(p.get_subscription_count() == 0 for p in self._outputs()):
@@ -503,6 +525,9 @@ class VesselPlant(SealabNode):
             else:
                 self._wait_for_recorder(deadline)
                 time.sleep(RECORDER_SETTLE)
+        if self.mode in ('lockstep', 'real') and self.loop_readers:
+            self._wait_for_own_readers(time.monotonic() + self.subscriber_timeout)
+            time.sleep(LOOP_SETTLE)
         shared = self._shared_topics()
         if shared:
             self.get_logger().error(shared)
