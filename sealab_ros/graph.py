@@ -109,9 +109,9 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
         plant_params['recorded_topics'] = _yaml_list(
             _published_by_others(scenario, model, displacement, displacement_topic))
     est = estimator_settings(scenario, model)
-    plant_params['loop_readers'] = _yaml_list(_loop_readers(
-        scenario, model, est, extra,
-        displacement if displacement is not None else scenario.displacement))
+    section = displacement if displacement is not None else scenario.displacement
+    plant_params['loop_readers'] = _yaml_list(_loop_readers(scenario, model, est, extra,
+                                                            section))
     specs = [
         NodeSpec('wave_generator', NODE_MODULES['wave_generator'],
                  args('wave_generator', {'time_mode': mode})),
@@ -137,7 +137,6 @@ def graph_nodes(scenario_name, *, namespace=None, time_mode=None, duration=None,
                           args('damper_controller', controller_params)
                           + node_name('damper_controller'),
                           respawn=respawn))
-    section = displacement if displacement is not None else scenario.displacement
     if section:
         missing = [m for m in section['mounts'] if m not in (scenario.imus or model.mount_names)]
         if missing:
@@ -193,13 +192,14 @@ def _loop_readers(scenario, model, est, extra, displacement_section):
     displacement estimator (node names as the nodes name themselves, = their spec names)."""
     # The IMU nodes read the plant's truth: the plant's writer must have matched each (the
     # recorder's match alone let t = 0 go before one IMU node could read it).
-    readers = [f'imu_{m}:{topics.imu_truth(m)}' for m in (scenario.imus or model.mount_names)]
+    imus = scenario.imus or model.mount_names
+    readers = [f'imu_{m}:{topics.imu_truth(m)}' for m in imus]
     if est['cabin_imu'] and est['unsprung_imu']:
         options = {**est, **extra.get('state_estimator', {})}
         if options['filter'] == 'heave':
             mounts = [options['cabin_imu'], options['unsprung_imu']]
         else:
-            mounts = [m for m in (scenario.imus or model.mount_names) if m in model.mounts]
+            mounts = [m for m in imus if m in model.mounts]
         readers += [f'state_estimator:{topics.imu_measured(m)}' for m in mounts]
         readers.append(f'state_estimator:{topics.STROKE_SENSORS}')
     if extra.get('damper_controller', {}).get('source', 'estimate') == 'estimate':

@@ -16,6 +16,7 @@ from ros_test_utils import (REPO_ROOT, RunningProcess, next_domain_id, ros_env,
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.core.scenario import load_scenario, scenario_path
 from sealab_ros.core.vessel_file import vessel_path
+from test_faults import last_statuses
 
 pytestmark = pytest.mark.ros
 RUN_TIMEOUT = 120.0
@@ -51,16 +52,6 @@ def sealab_run(scenario, out, env, *extra):
 def truth(bag_path, topic):
     cols = open_bag(bag_path).columns(topic)
     return cols
-
-
-def last_counters(bag_path, node):
-    """The last /diagnostics values the bag holds of ``node`` (a dict of strings)."""
-    values = {}
-    for _, _, _, msg in open_bag(bag_path).messages(['/diagnostics']):
-        for status in msg.status:
-            if status.name.split(':')[0] == node:
-                values = {kv.key: kv.value for kv in status.values}
-    return values
 
 
 @pytest.fixture
@@ -274,8 +265,9 @@ def test_sea_hook_on_the_ukf_in_the_graph_matches_the_core_closed_loop(tmp_path,
     assert np.array_equal(np.round(estimates / 0.005), np.arange(periods)), output[-4000:]
     # CI of a091a21 had one inside the run after a 512 ms stall of the loop (the fallback's
     # 0.5 s then): lockstep graphs now run the controller at a 3 s stale timeout.
-    assert int(last_counters(bag, 'damper_controller').get('stale', 0)) <= 1, output[-4000:]
-    assert last_counters(bag, 'vessel_plant').get('timeouts') == '0', output[-4000:]
+    counters = {node: values for node, (_, _, values) in last_statuses(open_bag(bag)).items()}
+    assert int(counters.get('damper_controller', {}).get('stale', 0)) <= 1, output[-4000:]
+    assert counters.get('vessel_plant', {}).get('timeouts') == '0', output[-4000:]
     assert main(['simulate', 'sealab_sea_hook', '--duration', '10',
                  '--out', os.path.join(tmp_path, 'core')]) == 0
     with open(os.path.join(tmp_path, 'core', 'summary.json')) as handle:

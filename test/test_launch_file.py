@@ -84,14 +84,12 @@ def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(
     """The plant's t = 0 waits until the estimator reads every IMU and the stroke sensors and
     the controller reads the estimate; each node named in loop_readers runs under that name
     in both launchers (sealab run and ros2 launch)."""
-    import yaml
     from sealab_ros.nodes import damper_controller, state_estimator
     module, _ = load_launch_module(monkeypatch)
     _, _, specs = graph_nodes('sealab_sea_hook', bag='/tmp/x.mcap')
     by_name = {spec.name: spec for spec in specs}
     params, _, _, _ = module._split_ros_args(by_name['vessel_plant'].ros_args)
-    readers = params['loop_readers']
-    readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
+    readers = params['loop_readers']      # the launch file parses the YAML list
     assert readers == [
         'imu_hull_imu:plant/imu_truth/hull_imu',
         'imu_skid_front_imu:plant/imu_truth/skid_front_imu',
@@ -115,8 +113,7 @@ def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(
     # A controller on the truth reads the cabin's odometry and the suspension truth instead.
     _, _, specs = graph_nodes('default', extra_params={'damper_controller': {'source': 'truth'}})
     params, _, _, _ = module._split_ros_args(specs[1].ros_args)
-    readers = params['loop_readers']
-    readers = yaml.safe_load(readers) if isinstance(readers, str) else readers
+    readers = params['loop_readers']      # the launch file parses the YAML list
     assert readers[-2:] == ['damper_controller:plant/platform/odom',
                             'damper_controller:plant/suspension']
     assert readers[3:-2] == ['state_estimator:imu/platform_imu',

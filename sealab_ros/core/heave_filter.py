@@ -42,7 +42,6 @@ unknown constant acceleration to its process noise; a missing stroke skips the s
 The filter itself is ``filterpy.kalman.KalmanFilter`` (Joseph-form update); this class builds
 its matrices and keeps the bookkeeping of steps with missing inputs. No rclpy here.
 """
-import math
 
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
@@ -97,19 +96,6 @@ def missing_input_noise(dt, std=MISSING_ACCEL_STD):
     """Return the 2 x 2 covariance of an unknown constant acceleration of ``std`` over ``dt``."""
     g = np.array([[0.5 * dt * dt], [dt]])
     return (std * std) * (g @ g.T)
-
-
-def _finite(name, value, unit, optional=True):
-    """``value`` as a finite float, or InputError naming it (an int beyond the float range
-    overflows in float(), a string or an array does not convert)."""
-    try:
-        number = float(value)
-    except (OverflowError, TypeError, ValueError):
-        number = None
-    if number is None or not math.isfinite(number):
-        raise InputError(_SOURCE, name, value, f'must be a finite number ({unit})'
-                         + (' or None' if optional else ''))
-    return number
 
 
 class HeaveFilter:
@@ -189,15 +175,15 @@ class HeaveFilter:
         nothing to predict from); later calls predict from the previous ``t`` first, which
         must be earlier by at most MAX_STEP seconds.
         """
-        t = _finite('t', t, 's', optional=False)
+        t = require_range(_SOURCE, 't', t, unit='s')
         accel = []
         for name, value in (('f_cabin', f_cabin), ('f_unsprung', f_unsprung)):
             if value is None:
                 accel.append(None)
                 continue
-            accel.append(_finite(name, value, 'm/s^2') - self.gravity)
+            accel.append(require_range(_SOURCE, name, value, unit='m/s^2') - self.gravity)
         if stroke is not None:
-            stroke = _finite('stroke', stroke, 'm')
+            stroke = require_range(_SOURCE, 'stroke', stroke, unit='m')
         if self.t is not None:
             dt = t - self.t
             if not 0.0 < dt <= MAX_STEP:

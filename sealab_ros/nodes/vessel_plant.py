@@ -151,6 +151,11 @@ class VesselPlant(SealabNode):
         # Checked before any publisher exists: a refused plant must not count as a second
         # graph's clock to a plant starting next to it.
         self.loop_readers = self._loop_readers(p['loop_readers'])
+        # Readers each output named there must have matched: one per entry, and the recorder.
+        recorder = 1 if self.wait_for_subscribers and self.recorder_node else 0
+        self._expected_readers = {}
+        for _, topic in self.loop_readers:
+            self._expected_readers[topic] = self._expected_readers.get(topic, recorder) + 1
         self.subscriber_timeout = p['subscriber_timeout']
         duration = p['duration'] or self.scenario.duration
         sc = self.scenario
@@ -388,22 +393,29 @@ class VesselPlant(SealabNode):
         wanted = [p.topic_name for p in self._outputs()] + [
             self.resolve_topic_name(t) for t in self.recorded_topics if t]
 
-        namespace = self.get_namespace()
+        # This graph's recorder: a second graph's recorder may record our topics too.
+        missing = self._poll(lambda: [t for t in wanted
+                                      if not self._subscribed(self.recorder_node, t)], deadline)
+        if missing and not self._stop.is_set():
+            self.get_logger().warn(
+                f'starting before {self.recorder_node} subscribed to {missing}: their '
+                'first messages may be missing from the bag')
 
-        def uncovered():
-            # This graph's recorder: a second graph's recorder may record our topics too.
-            return [t for t in wanted if not any(
-                info.node_name == self.recorder_node and info.node_namespace == namespace
-                for info in self.get_subscriptions_info_by_topic(t))]
-        missing = uncovered()
-        while missing and not self._stop.is_set():
-            if time.monotonic() > deadline:
-                self.get_logger().warn(
-                    f'starting before {self.recorder_node} subscribed to {missing}: their '
-                    'first messages may be missing from the bag')
-                return
+    def _poll(self, pending, deadline):
+        """Call ``pending`` every 50 ms until it returns something falsy, the wall-clock
+        ``deadline`` (monotonic) passes or the node stops; return its last value."""
+        left = pending()
+        while left and time.monotonic() < deadline and not self._stop.is_set():
             time.sleep(0.05)
-            missing = uncovered()
+            left = pending()
+        return left
+
+    def _subscribed(self, node, topic):
+        """Whether ``node`` of this plant's namespace has subscribed to ``topic``, as the
+        graph shows it here."""
+        namespace = self.get_namespace()
+        return any(info.node_name == node and info.node_namespace == namespace
+                   for info in self.get_subscriptions_info_by_topic(topic))
 
     def _shared_topics(self):
         """Why this graph cannot start, if another graph runs in its namespace on the same ROS
@@ -451,10 +463,8 @@ class VesselPlant(SealabNode):
 
     def _unmatched_readers(self):
         """The loop_readers pairs whose node has not subscribed to its topic yet."""
-        namespace = self.get_namespace()
-        return [f'{node}:{topic}' for node, topic in self.loop_readers if not any(
-            info.node_name == node and info.node_namespace == namespace
-            for info in self.get_subscriptions_info_by_topic(topic))]
+        return [f'{node}:{topic}' for node, topic in self.loop_readers
+                if not self._subscribed(node, topic)]
 
     def _short_readers(self):
         """This plant's outputs whose writer has matched fewer readers than expected: one per
@@ -462,22 +472,10 @@ class VesselPlant(SealabNode):
         be there before this writer has matched it: CI read /plant/imu_truth/hull_imu matched
         by the recorder alone at t = 0, the IMU node missed the first sample, and the loop
         waited for the controller's fallback."""
-        expected = {}
-        for _, topic in self.loop_readers:
-            expected[topic] = expected.get(topic, 0) + 1
-        recorder = 1 if self.wait_for_subscribers and self.recorder_node else 0
-        return [f'{p.topic_name} ({p.get_subscription_count()} of {count + recorder})'
-                for p in self._outputs() if (count := expected.get(p.topic_name, 0))
-                and p.get_subscription_count() < count + recorder]
-
-    def _wait_for_own_readers(self, deadline):
-        """Until every output named in loop_readers has matched its readers (bounded)."""
-        short = self._short_readers()
-        while short and time.monotonic() < deadline and not self._stop.is_set():
-            time.sleep(0.05)
-            short = self._short_readers()
-        if short:
-            self.get_logger().warn(f'starting with outputs short of their readers: {short}')
+        return [f'{p.topic_name} ({p.get_subscription_count()} of {count})'
+                for p in self._outputs()
+                if p.get_subscription_count() < (count := self._expected_readers.get(
+                    p.topic_name, 0))]
 
     def _loop_matched(self):
         """Lockstep/real: the graph's IMUs read the sensors and a controller is there to
@@ -491,10 +489,7 @@ class VesselPlant(SealabNode):
             time.sleep(self.start_delay)
         if self.mode in ('lockstep', 'real'):
             deadline = time.monotonic() + self.subscriber_timeout
-            while not self._loop_matched() and time.monotonic() < deadline \
-                    and not self._stop.is_set():
-                time.sleep(0.05)
-            if not self._loop_matched():
+            if self._poll(lambda: not self._loop_matched(), deadline):
                 missing = [self.pub_imu[m].topic_name for m in self.loop_imus
                            if self.pub_imu[m].get_subscription_count() == 0]
                 if self._command_sub.get_publisher_count() == 0:
@@ -505,28 +500,24 @@ class VesselPlant(SealabNode):
             # A controller answers a stamp its estimator never saw with its stale fallback
             # (0.5 s wall later), and the estimator then starts stamps late: a lockstep run of
             # sealab_sea_hook read 0.571 g where one with the estimator up in time reads 0.646.
-            unmatched = self._unmatched_readers()
-            while unmatched and time.monotonic() < deadline and not self._stop.is_set():
-                time.sleep(0.05)
-                unmatched = self._unmatched_readers()
+            unmatched = self._poll(self._unmatched_readers, deadline)
             if unmatched:
                 self.get_logger().warn(
                     f'starting before {unmatched} subscribed: the loop\'s first stamps may '
                     'miss them (the controller then answers with its stale fallback)')
         if self.wait_for_subscribers:
             deadline = time.monotonic() + self.subscriber_timeout
-            while any(p.get_subscription_count() == 0 for p in self._outputs()):
-                if time.monotonic() > deadline or self._stop.is_set():
-                    missing = [p.topic_name for p in self._outputs()
-                               if p.get_subscription_count() == 0]
-                    self.get_logger().warn(f'starting without subscribers on {missing}')
-                    break
-                time.sleep(0.05)
+            missing = self._poll(lambda: [p.topic_name for p in self._outputs()
+                                          if p.get_subscription_count() == 0], deadline)
+            if missing:
+                self.get_logger().warn(f'starting without subscribers on {missing}')
             else:
                 self._wait_for_recorder(deadline)
                 time.sleep(RECORDER_SETTLE)
         if self.mode in ('lockstep', 'real') and self.loop_readers:
-            self._wait_for_own_readers(time.monotonic() + self.subscriber_timeout)
+            short = self._poll(self._short_readers, time.monotonic() + self.subscriber_timeout)
+            if short:
+                self.get_logger().warn(f'starting with outputs short of their readers: {short}')
             time.sleep(LOOP_SETTLE)
         shared = self._shared_topics()
         if shared:
