@@ -8,8 +8,12 @@ function `sealab run` uses on pip-only machines, so both start the same graph.
 ``keep_going:=true`` respawns the IMUs, the estimator and the controller after a crash (as
 ``sealab run --keep-going``). launch stops every process at once on shutdown, so the
 recorder's "stopped last" of ``sealab run`` becomes a longer SIGINT-to-SIGTERM grace here: it
-drains what is queued and closes the bag on SIGINT.
+drains what is queued and closes the bag on SIGINT. The nodes get the DDS settings that
+`sealab run` gives its own (graph_env: UDP and the reliable writers' 100 ms heartbeat), where
+the caller's environment does not already hold them.
 """
+import os
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -17,7 +21,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from sealab_ros.graph import graph_nodes
+from sealab_ros.graph import graph_env, graph_nodes
 from sealab_ros.launcher import RESPAWN_DELAY
 
 STOP_LAST_GRACE = 15.0   # s a stop_last node (the recorder) gets between SIGINT and SIGTERM
@@ -52,6 +56,8 @@ def _graph(context):
     _, _, specs = graph_nodes(get('scenario'), namespace=get('namespace') or None,
                               time_mode=get('time_mode') or None, bag=bag,
                               respawn=get('keep_going').lower() == 'true')
+    # What graph_env sets or changes (it also drops a few names, which launch cannot).
+    env = {key: value for key, value in graph_env().items() if os.environ.get(key) != value}
     actions = []
     for spec in specs:
         params, remaps, name, namespace = _split_ros_args(spec.ros_args)
@@ -61,7 +67,7 @@ def _graph(context):
             extra['sigterm_timeout'] = str(STOP_LAST_GRACE)
         node = Node(package='sealab_ros', executable=executable, name=name or spec.name,
                     namespace=namespace or '', parameters=[params], remappings=remaps,
-                    output='screen', **extra)
+                    additional_env=env, output='screen', **extra)
         actions.append(node)
         if spec.finishes:
             # The plant ends the run: shut the whole launch down when it exits.

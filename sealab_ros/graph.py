@@ -258,22 +258,29 @@ def _measured_in_truth(scenario, model, path, ns, mode, duration, recording):
     return out
 
 
-#: Fast DDS profile of localhost_only_env: UDP on 127.0.0.1, no shared memory.
-LOCALHOST_UDP_PROFILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data',
-                                     'fastdds_localhost_udp.xml')
+_DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data')
+#: Fast DDS profile of localhost_only_env: UDP on 127.0.0.1, no shared memory, and the
+#: reliable writers' 100 ms heartbeat of WRITER_TIMES_PROFILE.
+LOCALHOST_UDP_PROFILE = os.path.join(_DATA, 'fastdds_localhost_udp.xml')
+#: Fast DDS profile of graph_env otherwise: only the reliable writers' 100 ms heartbeat (Fast
+#: DDS's 3 s would stall a lockstep loop 3 s on each datagram lost at its end).
+WRITER_TIMES_PROFILE = os.path.join(_DATA, 'fastdds_writer_times.xml')
 
 
 def graph_env(base=None):
     """Environment for the children: UDP transport by default (shared memory can discover
-    peers and carry no data in containers), the caller's choices kept. A caller that asks for
+    peers and carry no data in containers) with WRITER_TIMES_PROFILE, the caller's choices
+    kept (a profile of their own is theirs whole). A caller that asks for
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (and names no static peers) gets it through
     :func:`localhost_only_env`, the same isolation without shared memory."""
     env = dict(os.environ if base is None else base)
+    own_profile = any(env.get(name) for name in (
+        'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'))
     if (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
-            and not env.get('ROS_STATIC_PEERS')
-            and not env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
+            and not env.get('ROS_STATIC_PEERS') and not own_profile):
         env = localhost_only_env(env)
-    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):   # a profile names its own transports
+    elif not own_profile:   # this profile names no transports: the switch picks them
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = WRITER_TIMES_PROFILE
         env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('PYTHONUNBUFFERED', '1')

@@ -1,14 +1,17 @@
 """Where the graph's DDS traffic goes: on the tests' set-up (ros_env) and on a LOCALHOST request
 (graph_env), UDP on 127.0.0.1 only, with no shared-memory transport (see
 sealab_ros.graph.localhost_only_env for why), and the nodes still talk."""
+import json
 import os
 import re
 import sys
+import xml.etree.ElementTree as ET
 
 import pytest
 
 from ros_test_utils import InProcessNode, RunningProcess, fixture, ros_env, wait_for
-from sealab_ros.graph import LOCALHOST_UDP_PROFILE, graph_env, localhost_only_env
+from sealab_ros.graph import (LOCALHOST_UDP_PROFILE, WRITER_TIMES_PROFILE, graph_env,
+                              localhost_only_env)
 
 LOOPBACK_HEX = '0100007F'  # 127.0.0.1 as /proc/net/udp writes it (little-endian)
 
@@ -117,10 +120,13 @@ def test_graph_env_gives_a_localhost_request_the_loopback_profile():
     assert graph_env(peers)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     own = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'FASTRTPS_DEFAULT_PROFILES_FILE': 'x.xml'}
     assert graph_env(own)['FASTRTPS_DEFAULT_PROFILES_FILE'] == 'x.xml'
-    # The default range keeps UDP by the builtin-transports switch, on every interface.
+    # The default range keeps UDP by the builtin-transports switch, on every interface, with
+    # the reliable writers' heartbeat of the profile that names no transport.
     default = graph_env({})
     assert default['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
-    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in default
+    assert default['FASTRTPS_DEFAULT_PROFILES_FILE'] == WRITER_TIMES_PROFILE
+    assert graph_env({'FASTDDS_DEFAULT_PROFILES_FILE': 'y.xml'}).get(
+        'FASTRTPS_DEFAULT_PROFILES_FILE') is None
 
 
 def test_localhost_only_env_drops_what_would_fight_the_profile():
@@ -129,3 +135,75 @@ def test_localhost_only_env_drops_what_would_fight_the_profile():
     assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'PATH': '/bin',
                    'FASTRTPS_DEFAULT_PROFILES_FILE': LOCALHOST_UDP_PROFILE,
                    'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+
+
+NS = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+HEARTBEAT_PERIOD = 0.1   # s, the profiles' (Fast DDS's default: 3 s)
+
+
+def writer_profiles(path):
+    return ET.parse(path).getroot().findall('dds:profiles/dds:data_writer', NS)
+
+
+def test_both_profiles_give_every_reliable_writer_a_100_ms_heartbeat():
+    """The graph's two profiles carry one default data_writer profile, the same, and only
+    its times: rmw_fastrtps puts the ROS QoS over it."""
+    loopback, times = writer_profiles(LOCALHOST_UDP_PROFILE), writer_profiles(WRITER_TIMES_PROFILE)
+    assert len(loopback) == len(times) == 1
+    assert ET.tostring(loopback[0]) == ET.tostring(times[0])
+    writer = times[0]
+    assert writer.get('is_default_profile') == 'true'
+    assert [child.tag.split('}')[1] for child in writer] == ['times']
+    period = writer.find('dds:times/dds:heartbeatPeriod', NS)
+    assert (float(period.find('dds:sec', NS).text) + 1e-9 * float(
+        period.find('dds:nanosec', NS).text)) == pytest.approx(HEARTBEAT_PERIOD)
+    # The profile that names no transport names nothing else either.
+    assert [child.tag.split('}')[1] for child in ET.parse(WRITER_TIMES_PROFILE).getroot().find(
+        'dds:profiles', NS)] == ['data_writer']
+
+
+def small_receive_buffer_profile(path):
+    """LOCALHOST_UDP_PROFILE with a 30000-byte UDP receive buffer (and messages to match, as
+    Fast DDS requires): two or three 20 kB datagrams fit, a burst of them overflows it."""
+    ET.register_namespace('', NS['dds'])
+    tree = ET.parse(LOCALHOST_UDP_PROFILE)
+    transport = tree.getroot().find('dds:profiles/dds:transport_descriptors/'
+                                    'dds:transport_descriptor', NS)
+    for name in ('receiveBufferSize', 'maxMessageSize'):
+        ET.SubElement(transport, f'{{{NS["dds"]}}}{name}').text = '30000'
+    tree.write(path, xml_declaration=True, encoding='UTF-8')
+    return str(path)
+
+
+@pytest.mark.ros
+def test_a_reliable_sample_lost_at_the_end_of_its_writers_traffic_comes_within_a_heartbeat(
+        tmp_path):
+    """A lockstep loop waits for each sample it sends, so a lost datagram is not followed by
+    another that would tell the reader of the gap: only the writer's periodic heartbeat does.
+    Here the reader's receive buffer overflows under a best-effort flood with a reliable probe
+    in its middle. Measured with Fast DDS's 3 s default: probe latencies 2.9 s median, 7.0 s
+    at most (head of line: a lost probe holds back the next ones); with the profile's
+    100 ms: 113 ms, every probe lost once and resent after the next heartbeat."""
+    cycles, flood, period = 10, 50, 0.5
+    env = ros_env(log_dir=tmp_path)
+    reader_env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=small_receive_buffer_profile(
+        tmp_path / 'small_buffer.xml'))
+    args = [str(cycles), str(flood), str(period)]
+    reader = RunningProcess([sys.executable, fixture('lossy_probe.py'), 'reader', *args],
+                            reader_env)
+    writer = RunningProcess([sys.executable, fixture('lossy_probe.py'), 'writer', *args], env)
+    try:
+        line = reader.wait_for_output('"latencies"', 60.0 + cycles * period)
+    finally:
+        reader.cleanup()
+        writer.cleanup()
+    assert line, reader.text()[-3000:] + writer.text()[-3000:]
+    result = json.loads(line)
+    latencies = result['latencies']
+    print(f"\nprobes {len(latencies)} of {cycles}, latency (ms) "
+          f"{[round(1e3 * t, 1) for t in latencies]}; floods {result['floods']} of "
+          f"{result['sent']}")
+    assert result['floods'] < 0.9 * result['sent'], 'the reader lost no datagram: no test'
+    assert len(latencies) == cycles, result
+    assert max(latencies) > 0.5 * HEARTBEAT_PERIOD, 'no probe was lost and resent: no test'
+    assert max(latencies) < 10 * HEARTBEAT_PERIOD, result   # the 3 s default: >= 2.9 s

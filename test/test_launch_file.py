@@ -5,7 +5,7 @@ import sys
 import types
 
 from ros_test_utils import REPO_ROOT
-from sealab_ros.graph import graph_nodes
+from sealab_ros.graph import WRITER_TIMES_PROFILE, graph_nodes
 
 
 def load_launch_module(monkeypatch):
@@ -78,6 +78,30 @@ def test_launch_file_respawns_with_keep_going_and_gives_the_recorder_time(monkey
     values['keep_going'] = 'false'
     nodes = {a.kwargs['name']: a.kwargs for a in module._graph(None) if 'executable' in a.kwargs}
     assert not any(kwargs.get('respawn') for kwargs in nodes.values())
+
+
+def test_launch_file_gives_the_nodes_the_dds_settings_of_sealab_run(monkeypatch):
+    """UDP and the reliable writers' 100 ms heartbeat (graph_env), unless the caller's
+    environment holds a profile of its own."""
+    module, _ = load_launch_module(monkeypatch)
+    monkeypatch.setattr(module, 'LaunchConfiguration', lambda key: types.SimpleNamespace(
+        perform=lambda context: {'scenario': 'default', 'record': 'false', 'keep_going': 'false'}
+        .get(key, '')))
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_BUILTIN_TRANSPORTS', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        monkeypatch.delenv(name, raising=False)
+
+    def node_envs():
+        return [a.kwargs['additional_env'] for a in module._graph(None)
+                if 'executable' in a.kwargs]
+    envs = node_envs()
+    assert len(envs) > 5
+    for env in envs:
+        assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == WRITER_TIMES_PROFILE
+        assert env['FASTDDS_BUILTIN_TRANSPORTS'] == 'UDPv4'
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/etc/own.xml')
+    for env in node_envs():
+        assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env   # the caller's, inherited
 
 
 def test_the_plant_waits_for_every_loop_reader_by_the_name_each_node_runs_under(monkeypatch):

@@ -42,6 +42,7 @@ import pytest
 import yaml
 
 from ros_test_utils import PYTHON, REPO_ROOT, RunningProcess, fixture, next_domain_id, ros_env
+from sealab_ros.graph import WRITER_TIMES_PROFILE
 from sealab_ros.core.scenario import load_scenario, scenario_path
 
 pytestmark = pytest.mark.ros
@@ -162,8 +163,8 @@ def netns():
 def child_env(tmp_path, domain_id, discovery):
     env = ros_env(domain_id, log_dir=tmp_path / 'ros_log')
     # The discovery modes under test, not ros_env's loopback profile (it would keep each side
-    # on its own 127.0.0.1): UDP as the graph's default.
-    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+    # on its own 127.0.0.1): UDP and the writers' times, as the graph's default.
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = WRITER_TIMES_PROFILE
     env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     env.update(discovery)
     return env

@@ -5,7 +5,8 @@
   here with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, the range with which rmw_fastrtps leaves a
   profile's transports and locators as they are. It does what the LOCALHOST range does (unicast
   locators on 127.0.0.1, no multicast, 127.0.0.1 as the initial peer) without the shared memory
-  that the LOCALHOST range adds in Jazzy: see localhost_only_env for why.
+  that the LOCALHOST range adds in Jazzy: see localhost_only_env for why. Its data_writer
+  profile is fastdds_writer_times.xml's (test_dds_transport holds the two alike).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -43,5 +44,14 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <!-- Reliable writers announce what they hold every 100 ms, not Fast DDS's 3 s: a datagram
+         lost at the end of a writer's traffic (lockstep's every sample: the loop waits for it)
+         is resent only after a heartbeat tells the reader it is missing. rmw_fastrtps applies
+         ROS QoS over this default and leaves the times alone. -->
+    <data_writer profile_name="sealab_reliable_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

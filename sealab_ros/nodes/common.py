@@ -55,8 +55,9 @@ SENSOR_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE)
 # Commands and truth: every sample counts (a recorder must not lose any). The depth is what
 # a writer keeps for repairs: a UDP datagram lost under load is resent after the reader's NACK,
-# which Fast DDS's 3 s heartbeat can delay; at depth 100 (1 s at 100 Hz) the sample was gone
-# by then and the recorder lost it (seen in test_faults), at 1000 (5 s at 200 Hz) it is not.
+# which the writer's heartbeat prompts (3 s in Fast DDS, 100 ms in graph.graph_env's
+# profiles); at depth 100 (1 s at 100 Hz) and the 3 s heartbeat the sample was gone by then and
+# the recorder lost it (seen in test_faults), at 1000 (5 s at 200 Hz) it is not.
 RELIABLE_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1000,
     durability=DurabilityPolicy.VOLATILE)
