@@ -68,6 +68,28 @@ def ros_env(domain_id=None, *, log_dir=None, extra=None):
     return env
 
 
+#: Fast DDS profiles' XML namespace.
+FASTDDS_XML_NS = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+SMALL_RECEIVE_BUFFER = 30000   # bytes: two or three 20 kB datagrams
+
+
+def small_receive_buffer_profile(path):
+    """Write LOCALHOST_UDP_PROFILE with a SMALL_RECEIVE_BUFFER UDP receive buffer (and
+    messages to match, as Fast DDS requires) to ``path``: a burst of 20 kB datagrams overflows
+    it and the kernel drops some, a loss to test repairs with (there is no netem here)."""
+    import xml.etree.ElementTree as ET
+    from sealab_ros.graph import LOCALHOST_UDP_PROFILE
+    ET.register_namespace('', FASTDDS_XML_NS['dds'])
+    tree = ET.parse(LOCALHOST_UDP_PROFILE)
+    transport = tree.getroot().find('dds:profiles/dds:transport_descriptors/'
+                                    'dds:transport_descriptor', FASTDDS_XML_NS)
+    for name in ('receiveBufferSize', 'maxMessageSize'):
+        ET.SubElement(transport, f'{{{FASTDDS_XML_NS["dds"]}}}{name}').text = str(
+            SMALL_RECEIVE_BUFFER)
+    tree.write(path, xml_declaration=True, encoding='UTF-8')
+    return str(path)
+
+
 def fixture(name):
     """Absolute path of a script in test/fixtures."""
     return str(FIXTURES / name)

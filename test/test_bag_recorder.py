@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ros_test_utils import init_isolated_context, next_domain_id, ros_env
+from ros_test_utils import (init_isolated_context, next_domain_id, ros_env,
+                            small_receive_buffer_profile)
 from sealab_ros.bag import msgdefs
 from sealab_ros.bag.reader import open_bag
 from sealab_ros.bag.writer import BagWriter
@@ -41,7 +42,7 @@ def wait_for(condition, timeout=WAIT, what='condition'):
 class Recorder:
     """The recorder as a subprocess in its own session (signals reach only it)."""
 
-    def __init__(self, tmp_path, domain, output, topics=(), **params):
+    def __init__(self, tmp_path, domain, output, topics=(), profile=None, **params):
         self.log = tmp_path / f'recorder-{output.stem}.log'
         args = [sys.executable, '-m', 'sealab_ros.nodes.bag_recorder', '--ros-args',
                 '-p', f'output:={output}', '-p', 'discovery_period:=0.2']
@@ -50,7 +51,10 @@ class Recorder:
         for key, value in params.items():
             args += ['-p', f'{key}:={value}']
         self._log_file = open(self.log, 'w')
-        self.proc = subprocess.Popen(args, env=ros_env(domain, log_dir=tmp_path),
+        env = ros_env(domain, log_dir=tmp_path)
+        if profile is not None:        # a Fast DDS profile instead of ros_env's
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+        self.proc = subprocess.Popen(args, env=env,
                                      stdout=self._log_file, stderr=subprocess.STDOUT,
                                      start_new_session=True, cwd=str(tmp_path))
 
@@ -285,6 +289,53 @@ def test_sigterm_records_every_message_readable_by_rosbags_and_mcap_ros2(
     assert np.all(np.diff(imu['log_time']) >= 0)
     log = recorders[0].text()
     assert 'SIGTERM' in log and f'/plant/odom: {n} messages' in log
+
+
+@pytest.mark.slow
+def test_the_bag_holds_every_reliable_sample_when_the_recorders_receive_buffer_overflows(
+        tmp_path, rclpy_context, recorders):
+    """Datagrams lost at the recorder (its UDP buffer overflowing under a best-effort flood of
+    20 kB samples) are resent on reliable topics: every sample, in order. The recorder's
+    history (queue_depth) holds what arrives while a repair is due. The reliable samples are
+    20 kB too: a small datagram still fits where a large one does not, and is never lost."""
+    from rclpy.qos import qos_profile_sensor_data
+    from std_msgs.msg import String
+    from sealab_ros.nodes.common import RELIABLE_QOS
+    domain = next_domain_id()
+    context = rclpy_context(domain)
+    output = tmp_path / 'lossy.mcap'
+    node = make_node(context, 'test_publisher')
+    counted = node.create_publisher(String, '/counted', RELIABLE_QOS)
+    flood = node.create_publisher(String, '/flood', qos_profile_sensor_data)
+    recorders.append(Recorder(tmp_path, domain, output, flush_period=0.2,
+                              profile=small_receive_buffer_profile(tmp_path / 'small.xml')))
+    wait_matched([counted, flood])
+    n, burst = 200, 10
+    big = String(data='x' * 20000)
+    sent_ns = []
+    for i in range(n):
+        for j in range(burst):
+            flood.publish(big)
+            if j == burst // 2:
+                sent_ns.append(time.time_ns())
+                counted.publish(String(data=f'{i}:' + 'y' * 20000))
+        time.sleep(0.005)
+    wait_for(lambda: recorded_counts(output).get('/counted') == n,
+             what=f'{n} samples of /counted on disk')
+    assert recorders[0].signal(signal.SIGINT) == 0, recorders[0].text()
+    node.destroy_node()
+    bag = open_bag(output)
+    got = [(int(msg.data.split(':', 1)[0]), log_ns)
+           for _, log_ns, _, msg in bag.messages(['/counted'])]
+    assert [i for i, _ in got] == list(range(n))
+    # The recorder's log time (its wall clock, as the test's) against the send time: a
+    # sample whose datagram was lost comes after the next heartbeat (100 ms).
+    late = (np.array([log_ns for _, log_ns in got]) - np.asarray(sent_ns)) * 1e-9
+    flooded = bag.topics['/flood'].count
+    print(f'\n/flood: {flooded} of {n * burst} recorded; /counted: all {n}, '
+          f'{int(np.sum(late > 0.05))} of them over 50 ms late, at most {1e3 * late.max():.0f} ms')
+    assert flooded < 0.9 * n * burst, 'the recorder lost no datagram: no test'
+    assert late.max() > 0.05, 'no reliable sample was lost and resent: no test'
 
 
 @pytest.mark.slow

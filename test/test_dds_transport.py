@@ -9,7 +9,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from ros_test_utils import InProcessNode, RunningProcess, fixture, ros_env, wait_for
+from ros_test_utils import (FASTDDS_XML_NS, InProcessNode, RunningProcess, fixture, ros_env,
+                            small_receive_buffer_profile, wait_for)
 from sealab_ros.graph import (LOCALHOST_UDP_PROFILE, WRITER_TIMES_PROFILE, graph_env,
                               localhost_only_env)
 
@@ -137,7 +138,7 @@ def test_localhost_only_env_drops_what_would_fight_the_profile():
                    'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
 
 
-NS = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+NS = FASTDDS_XML_NS
 HEARTBEAT_PERIOD = 0.1   # s, the profiles' (Fast DDS's default: 3 s)
 
 
@@ -160,19 +161,6 @@ def test_both_profiles_give_every_reliable_writer_a_100_ms_heartbeat():
     # The profile that names no transport names nothing else either.
     assert [child.tag.split('}')[1] for child in ET.parse(WRITER_TIMES_PROFILE).getroot().find(
         'dds:profiles', NS)] == ['data_writer']
-
-
-def small_receive_buffer_profile(path):
-    """LOCALHOST_UDP_PROFILE with a 30000-byte UDP receive buffer (and messages to match, as
-    Fast DDS requires): two or three 20 kB datagrams fit, a burst of them overflows it."""
-    ET.register_namespace('', NS['dds'])
-    tree = ET.parse(LOCALHOST_UDP_PROFILE)
-    transport = tree.getroot().find('dds:profiles/dds:transport_descriptors/'
-                                    'dds:transport_descriptor', NS)
-    for name in ('receiveBufferSize', 'maxMessageSize'):
-        ET.SubElement(transport, f'{{{NS["dds"]}}}{name}').text = '30000'
-    tree.write(path, xml_declaration=True, encoding='UTF-8')
-    return str(path)
 
 
 @pytest.mark.ros
