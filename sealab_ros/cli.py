@@ -189,6 +189,20 @@ def _measured_in(args):
     return 0
 
 
+def _dds_env(args):
+    """Print, as shell lines, the DDS settings sealab run gives its nodes (graph_env) where
+    this environment differs: for ``ros2 run`` / ``ros2 launch`` in a shell of one's own."""
+    import shlex
+    from sealab_ros.graph import DDS_ENV_NAMES, graph_env
+    env = graph_env()
+    for name in DDS_ENV_NAMES:
+        if name in env and os.environ.get(name) != env[name]:
+            print(f'export {name}={shlex.quote(env[name])}')
+        elif name not in env and name in os.environ:
+            print(f'unset {name}')
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='sealab', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -236,6 +250,9 @@ def main(argv=None):
                    help='override the scenario duration (s)')
     p.add_argument('--json', help='also write the figures to this JSON file')
     p.set_defaults(func=_measured_in)
+    p = sub.add_parser('dds-env', help='print the DDS settings sealab run gives its nodes, as '
+                       'shell lines (eval "$(sealab dds-env)" before ros2 run or ros2 launch)')
+    p.set_defaults(func=_dds_env)
     add_sweep_parser(sub)
     add_fidelity_parser(sub)
     argv = sys.argv[1:] if argv is None else list(argv)

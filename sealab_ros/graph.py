@@ -258,6 +258,11 @@ def _measured_in_truth(scenario, model, path, ns, mode, duration, recording):
     return out
 
 
+#: What decides where a node's DDS participant looks for peers and how it sends.
+DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                 'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
+                 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'RMW_IMPLEMENTATION', 'ROS_LOG_DIR')
 _DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data')
 #: Fast DDS profile of localhost_only_env: UDP on 127.0.0.1, no shared memory, and the
 #: reliable writers' 100 ms heartbeat of WRITER_TIMES_PROFILE.

@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 
-from sealab_ros.graph import localhost_only_env
+from sealab_ros.graph import DDS_ENV_NAMES, localhost_only_env  # noqa: F401 (re-exported)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
@@ -37,11 +37,6 @@ if not _OWN_IDS:
                        f'{_WORKERS} test workers')
 _DOMAIN_IDS = random.Random(os.getpid()).sample(_OWN_IDS, len(_OWN_IDS))
 _next_domain = [0]
-#: What decides where a node's DDS participant looks for peers and how it sends.
-DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
-                 'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
-                 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
-                 'RMW_IMPLEMENTATION', 'ROS_LOG_DIR')
 _STARTED_PID = re.compile(r'\[launcher\] started (\S+) \(pid (\d+)\)')
 
 

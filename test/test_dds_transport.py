@@ -9,8 +9,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from ros_test_utils import (FASTDDS_XML_NS, InProcessNode, RunningProcess, fixture, ros_env,
-                            small_receive_buffer_profile, wait_for)
+from ros_test_utils import (DDS_ENV_NAMES, FASTDDS_XML_NS, InProcessNode, REPO_ROOT,
+                            RunningProcess, fixture, ros_env, small_receive_buffer_profile,
+                            wait_for)
 from sealab_ros.graph import (LOCALHOST_UDP_PROFILE, WRITER_TIMES_PROFILE, graph_env,
                               localhost_only_env)
 
@@ -195,3 +196,24 @@ def test_a_reliable_sample_lost_at_the_end_of_its_writers_traffic_comes_within_a
     assert len(latencies) == cycles, result
     assert max(latencies) > 0.5 * HEARTBEAT_PERIOD, 'no probe was lost and resent: no test'
     assert max(latencies) < 10 * HEARTBEAT_PERIOD, result   # the 3 s default: >= 2.9 s
+
+
+def test_sealab_dds_env_prints_what_sealab_run_gives_its_nodes():
+    """`eval "$(sealab dds-env)"` in a shell gives ros2 run / ros2 launch nodes graph_env's
+    DDS settings: the profile with the writers' heartbeat, UDP; and drops what it drops."""
+    import subprocess
+    base = {k: v for k, v in os.environ.items() if k not in DDS_ENV_NAMES}
+    script = ('eval "$("$PYTHON" -m sealab_ros.cli dds-env)" && '
+              'echo "$FASTRTPS_DEFAULT_PROFILES_FILE|$FASTDDS_BUILTIN_TRANSPORTS|'
+              '${ROS_LOCALHOST_ONLY-unset}|$ROS_AUTOMATIC_DISCOVERY_RANGE"')
+    cases = [({}, f'{WRITER_TIMES_PROFILE}|UDPv4|unset|'),
+             ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_LOCALHOST_ONLY': '1'},
+              f'{LOCALHOST_UDP_PROFILE}||unset|SUBNET'),
+             ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/etc/own profile.xml'},
+              '/etc/own profile.xml||unset|')]   # a profile of one's own names its transports
+    for extra, expected in cases:
+        env = dict(base, PYTHON=sys.executable, PYTHONPATH=str(REPO_ROOT), **extra)
+        out = subprocess.run(['bash', '-c', script], env=env, capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.strip() == expected, (extra, out.stdout, out.stderr)
