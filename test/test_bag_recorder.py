@@ -310,31 +310,40 @@ def test_the_bag_holds_every_reliable_sample_when_the_recorders_receive_buffer_o
     recorders.append(Recorder(tmp_path, domain, output, flush_period=0.2,
                               profile=small_receive_buffer_profile(tmp_path / 'small.xml')))
     wait_matched([counted, flood])
-    n, burst = 200, 10
+    n, burst, max_rounds = 200, 16, 3
     big = String(data='x' * 20000)
     sent_ns = []
-    for i in range(n):
-        for j in range(burst):
-            flood.publish(big)
-            if j == burst // 2:
-                sent_ns.append(time.time_ns())
-                counted.publish(String(data=f'{i}:' + 'y' * 20000))
-        time.sleep(0.005)
-    wait_for(lambda: recorded_counts(output).get('/counted') == n,
-             what=f'{n} samples of /counted on disk')
+
+    def lateness():
+        """Each /counted sample's log time (the recorder's wall clock, as the test's) less its
+        send time: one whose datagram was lost comes after the next heartbeat (100 ms)."""
+        got = [(int(msg.data.split(':', 1)[0]), log_ns) for _, log_ns, _, msg in
+               open_bag(output, allow_truncated=True).messages(['/counted'])]
+        assert [i for i, _ in got] == list(range(len(sent_ns))), 'lost or out of order'
+        return (np.array([log_ns for _, log_ns in got]) - np.asarray(sent_ns)) * 1e-9
+
+    # Rounds until a reliable sample has been resent (nearly always the first): a slower
+    # machine sends the bursts less densely, and loses less.
+    for _ in range(max_rounds):
+        for i in range(len(sent_ns), len(sent_ns) + n):
+            for j in range(burst):
+                flood.publish(big)
+                if j == burst // 2:
+                    sent_ns.append(time.time_ns())
+                    counted.publish(String(data=f'{i}:' + 'y' * 20000))
+            time.sleep(0.005)
+        wait_for(lambda: recorded_counts(output).get('/counted') == len(sent_ns),
+                 what=f'{len(sent_ns)} samples of /counted on disk')
+        if lateness().max() > 0.05:
+            break
     assert recorders[0].signal(signal.SIGINT) == 0, recorders[0].text()
     node.destroy_node()
-    bag = open_bag(output)
-    got = [(int(msg.data.split(':', 1)[0]), log_ns)
-           for _, log_ns, _, msg in bag.messages(['/counted'])]
-    assert [i for i, _ in got] == list(range(n))
-    # The recorder's log time (its wall clock, as the test's) against the send time: a
-    # sample whose datagram was lost comes after the next heartbeat (100 ms).
-    late = (np.array([log_ns for _, log_ns in got]) - np.asarray(sent_ns)) * 1e-9
-    flooded = bag.topics['/flood'].count
-    print(f'\n/flood: {flooded} of {n * burst} recorded; /counted: all {n}, '
+    late = lateness()        # the closed bag: every sample, in order
+    flooded = open_bag(output).topics['/flood'].count
+    sent = len(sent_ns)
+    print(f'\n/flood: {flooded} of {sent * burst} recorded; /counted: all {sent}, '
           f'{int(np.sum(late > 0.05))} of them over 50 ms late, at most {1e3 * late.max():.0f} ms')
-    assert flooded < 0.9 * n * burst, 'the recorder lost no datagram: no test'
+    assert flooded < sent * burst, 'the recorder lost no datagram: no test'
     assert late.max() > 0.05, 'no reliable sample was lost and resent: no test'
 
 
