@@ -12,8 +12,6 @@ drains what is queued and closes the bag on SIGINT. The nodes get the DDS settin
 `sealab run` gives its own (graph_env: UDP and the reliable writers' 100 ms heartbeat), where
 the caller's environment does not already hold them.
 """
-import os
-
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -21,7 +19,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from sealab_ros.graph import graph_env, graph_nodes
+from sealab_ros.graph import graph_env_changes, graph_nodes
 from sealab_ros.launcher import RESPAWN_DELAY
 
 STOP_LAST_GRACE = 15.0   # s a stop_last node (the recorder) gets between SIGINT and SIGTERM
@@ -56,8 +54,7 @@ def _graph(context):
     _, _, specs = graph_nodes(get('scenario'), namespace=get('namespace') or None,
                               time_mode=get('time_mode') or None, bag=bag,
                               respawn=get('keep_going').lower() == 'true')
-    # What graph_env sets or changes (it also drops a few names, which launch cannot).
-    env = {key: value for key, value in graph_env().items() if os.environ.get(key) != value}
+    env, _ = graph_env_changes()   # (what it drops, launch cannot)
     actions = []
     for spec in specs:
         params, remaps, name, namespace = _split_ros_args(spec.ros_args)

@@ -190,16 +190,15 @@ def _measured_in(args):
 
 
 def _dds_env(args):
-    """Print, as shell lines, the DDS settings sealab run gives its nodes (graph_env) where
-    this environment differs: for ``ros2 run`` / ``ros2 launch`` in a shell of one's own."""
+    """Print, as shell lines, what sealab run gives its nodes (graph_env) where this
+    environment differs: for ``ros2 run`` in a shell of one's own."""
     import shlex
-    from sealab_ros.graph import DDS_ENV_NAMES, graph_env
-    env = graph_env()
-    for name in DDS_ENV_NAMES:
-        if name in env and os.environ.get(name) != env[name]:
-            print(f'export {name}={shlex.quote(env[name])}')
-        elif name not in env and name in os.environ:
-            print(f'unset {name}')
+    from sealab_ros.graph import graph_env_changes
+    changed, dropped = graph_env_changes()
+    for name, value in sorted(changed.items()):
+        print(f'export {name}={shlex.quote(value)}')
+    for name in dropped:
+        print(f'unset {name}')
     return 0
 
 

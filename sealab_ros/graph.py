@@ -258,11 +258,6 @@ def _measured_in_truth(scenario, model, path, ns, mode, duration, recording):
     return out
 
 
-#: What decides where a node's DDS participant looks for peers and how it sends.
-DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
-                 'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
-                 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
-                 'RMW_IMPLEMENTATION', 'ROS_LOG_DIR')
 _DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data')
 #: Fast DDS profile of localhost_only_env: UDP on 127.0.0.1, no shared memory, and the
 #: reliable writers' 100 ms heartbeat of WRITER_TIMES_PROFILE.
@@ -290,6 +285,16 @@ def graph_env(base=None):
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
+
+
+def graph_env_changes(base=None):
+    """``(set, unset)``: the variables :func:`graph_env` gives a value ``base`` (default
+    os.environ) does not have, and those it drops: what a launcher of its own (ros2 launch,
+    a shell before ros2 run) must apply to give its nodes the graph's settings."""
+    base = dict(os.environ if base is None else base)
+    env = graph_env(base)
+    return ({k: v for k, v in env.items() if base.get(k) != v},
+            [k for k in base if k not in env])
 
 
 def localhost_only_env(base=None):

@@ -15,8 +15,9 @@ import subprocess
 import sys
 import threading
 import time
+import xml.etree.ElementTree as ET
 
-from sealab_ros.graph import DDS_ENV_NAMES, localhost_only_env  # noqa: F401 (re-exported)
+from sealab_ros.graph import LOCALHOST_UDP_PROFILE, localhost_only_env
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
@@ -37,6 +38,11 @@ if not _OWN_IDS:
                        f'{_WORKERS} test workers')
 _DOMAIN_IDS = random.Random(os.getpid()).sample(_OWN_IDS, len(_OWN_IDS))
 _next_domain = [0]
+#: What decides where a node's DDS participant looks for peers and how it sends.
+DDS_ENV_NAMES = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                 'ROS_LOCALHOST_ONLY', 'FASTDDS_BUILTIN_TRANSPORTS',
+                 'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'RMW_IMPLEMENTATION', 'ROS_LOG_DIR')
 _STARTED_PID = re.compile(r'\[launcher\] started (\S+) \(pid (\d+)\)')
 
 
@@ -72,8 +78,6 @@ def small_receive_buffer_profile(path):
     """Write LOCALHOST_UDP_PROFILE with a SMALL_RECEIVE_BUFFER UDP receive buffer (and
     messages to match, as Fast DDS requires) to ``path``: a burst of 20 kB datagrams overflows
     it and the kernel drops some, a loss to test repairs with (there is no netem here)."""
-    import xml.etree.ElementTree as ET
-    from sealab_ros.graph import LOCALHOST_UDP_PROFILE
     ET.register_namespace('', FASTDDS_XML_NS['dds'])
     tree = ET.parse(LOCALHOST_UDP_PROFILE)
     transport = tree.getroot().find('dds:profiles/dds:transport_descriptors/'
