@@ -280,18 +280,19 @@ def test_ensemble_nis_within_95_percent_bands(vessel, request):
 # Measured (seeded, deterministic) where the interval misses 1: strict xfails, they document
 # the gap and fail loudly if the filter starts to meet it.
 RUN_AVERAGE_NIS_STATUS = {
-    'rescue_catamaran': 'per-run NIS / dim 0.895-0.994, mean 0.940 in [0.913, 0.967]: the IMU '
+    'rescue_catamaran': 'per-run NIS / dim 0.844-0.981, mean 0.927 in [0.891, 0.963]: the IMU '
                         'noise, coloured by its anti-alias filter (lag-1 correlation 0.57 at '
                         'the filter rate), taken as white: the estimate keeps part of each '
                         "sample's noise and the next prediction cancels part of the next "
                         '(platform z y^2/S 0.75; its prediction error correlates -0.28 with '
                         "the reading's noise). antialias_noise='state' carries it "
                         '(docs/estimator.md); over 16 runs 0.954 in [0.914, 0.993] '
-                        '(item 20)',
-    'wamv16': 'per-run NIS / dim 0.934-1.018, mean 0.968 in [0.943, 0.994]: the coloured IMU '
+                        "(item 20, before item 22's whole-record force std)",
+    'wamv16': 'per-run NIS / dim 0.927-1.018, mean 0.959 in [0.936, 0.983]: the coloured IMU '
               'noise, as on the rescue catamaran (the z accelerometers read below their '
               'predicted variance); over 16 runs (seeds 1-16) 0.981 in [0.950, 1.012], so '
-              'at the edge of what 8 runs resolve (docs/estimator.md item 20)',
+              "at the edge of what 8 runs resolve (docs/estimator.md item 20, before item "
+              "22's whole-record force std)",
     'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
                          'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
                          'spread 4 times the innovations: the never-wet keels and the skid '

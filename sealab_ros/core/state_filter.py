@@ -1482,11 +1482,20 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     changes over one step, what the accelerometer innovations see. ``accel_noise_std``
     (m/s^2) is the accelerometer's.
     ``nonlinear``: fit to :func:`linear_model_residual` instead (for a sea in which contacts
-    lift off: the linear filter's ``d`` must carry what the linear model leaves out).
+    lift off: the linear filter's ``d`` must carry what the linear model leaves out); its
+    shape over the residual's window, its std the whole record's sea force's scaled by the
+    residual's over the window.
     """
     force = linear_model_residual(model, u, ud, dt) if nonlinear else None
     if force is not None:
-        sigma = force.std(axis=0)
+        # The residual covers RESIDUAL_WINDOW of the record only: 20 s of a wind sea put the
+        # rescue pontoons' force std anywhere in 178-296 N where the whole 120 s give
+        # 267-271 N (Hs 0.15 m, eight seeds). So the std is the whole record's sea force's,
+        # times what the residual adds to it over the window (lift-off, slams).
+        sea = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
+        window, lifted = sea[:len(force)].std(axis=0), force.std(axis=0)
+        sigma = np.where(window > 0.0, sea.std(axis=0) * lifted / np.where(
+            window > 0.0, window, 1.0), lifted)
     else:
         force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
         sigma, _ = disturbance_from_record(model, u, ud, dt)
