@@ -359,6 +359,39 @@ def test_sea_model_of_a_lift_off_sea_fits_the_linear_model_residual():
                                sf.sea_model_from_record(model, u, ud, sc.internal_dt).force_std)
 
 
+def test_lift_off_sea_model_takes_its_std_from_the_whole_record():
+    """The residual covers RESIDUAL_WINDOW only; the force std is the whole record's sea
+    force's, scaled by what the residual adds to it over the window. Rescue, Hs 0.15 m,
+    seed 1: no contact lifts off in the window (the residual is the sea force there), and
+    its 20 s held 178 N of the 270 N the whole 120 s give."""
+    run = seeded_run('rescue_catamaran', 2.0, 1)
+    model, u, ud = run.model, run.design_u, run.design_ud
+    dt = run.scenario.internal_dt
+    residual = sf.linear_model_residual(model, u, ud, dt)
+    sea = u @ model.E_u.T + ud @ model.E_v.T
+    window = sea[:len(residual)]
+    heave = model.dof_index('pontoon_left.heave')
+    np.testing.assert_allclose(residual[:, heave], window[:, heave], rtol=1e-6,
+                               atol=1e-6 * np.abs(window[:, heave]).max())
+    lifted = sf.sea_model_from_record(model, u, ud, dt, nonlinear=True)
+    whole, _ = sf.disturbance_from_record(model, u, ud, dt)
+    print(f'\npontoon std over the window {window[:, heave].std():.1f} N, whole record '
+          f'{whole[heave]:.1f} N, model {lifted.force_std[heave]:.1f} N')
+    assert window[:, heave].std() < 0.8 * whole[heave]
+    np.testing.assert_allclose(lifted.force_std, whole, rtol=1e-6, atol=1e-9)
+    # Where the residual adds to the sea force (the impact sea's slams), by its ratio there.
+    sc = load_scenario('rescue_impact_large_heave')
+    model = sc.model()
+    _, u, ud, _ = sea_record(sc, model)
+    residual = sf.linear_model_residual(model, u, ud, sc.internal_dt)
+    sea = u @ model.E_u.T + ud @ model.E_v.T
+    lifted = sf.sea_model_from_record(model, u, ud, sc.internal_dt, nonlinear=True)
+    heave = model.dof_index('pontoon_left.heave')
+    ratio = residual[:, heave].std() / sea[:len(residual), heave].std()
+    assert ratio > 1.5
+    assert lifted.force_std[heave] == pytest.approx(ratio * sea[:, heave].std(), rel=1e-9)
+
+
 def test_sea_model_is_fitted_to_the_scenario_spectrum():
     """A regular sea gets a narrow resonator, a JONSWAP sea a broader one; the stationary
     prior solves the process model's Lyapunov equation."""
