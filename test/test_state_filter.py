@@ -280,19 +280,19 @@ def test_ensemble_nis_within_95_percent_bands(vessel, request):
 # Measured (seeded, deterministic) where the interval misses 1: strict xfails, they document
 # the gap and fail loudly if the filter starts to meet it.
 RUN_AVERAGE_NIS_STATUS = {
-    'rescue_catamaran': 'per-run NIS / dim 0.844-0.981, mean 0.927 in [0.891, 0.963]: the IMU '
+    'rescue_catamaran': 'per-run NIS / dim 0.899-0.964, mean 0.924 in [0.904, 0.943]: the IMU '
                         'noise, coloured by its anti-alias filter (lag-1 correlation 0.57 at '
                         'the filter rate), taken as white: the estimate keeps part of each '
                         "sample's noise and the next prediction cancels part of the next "
                         '(platform z y^2/S 0.75; its prediction error correlates -0.28 with '
                         "the reading's noise). antialias_noise='state' carries it "
                         '(docs/estimator.md); over 16 runs 0.954 in [0.914, 0.993] '
-                        "(item 20, before item 22's whole-record force std)",
-    'wamv16': 'per-run NIS / dim 0.927-1.018, mean 0.959 in [0.936, 0.983]: the coloured IMU '
+                        "(item 20, before item 22's whole-record sea model)",
+    'wamv16': 'per-run NIS / dim 0.927-1.018, mean 0.963 in [0.939, 0.988]: the coloured IMU '
               'noise, as on the rescue catamaran (the z accelerometers read below their '
               'predicted variance); over 16 runs (seeds 1-16) 0.981 in [0.950, 1.012], so '
               "at the edge of what 8 runs resolve (docs/estimator.md item 20, before item "
-              "22's whole-record force std)",
+              "22's whole-record sea model)",
     'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
                          'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
                          'spread 4 times the innovations: the never-wet keels and the skid '
@@ -359,11 +359,12 @@ def test_sea_model_of_a_lift_off_sea_fits_the_linear_model_residual():
                                sf.sea_model_from_record(model, u, ud, sc.internal_dt).force_std)
 
 
-def test_lift_off_sea_model_takes_its_std_from_the_whole_record():
-    """The residual covers RESIDUAL_WINDOW only; the force std is the whole record's sea
-    force's, scaled by what the residual adds to it over the window. Rescue, Hs 0.15 m,
-    seed 1: no contact lifts off in the window (the residual is the sea force there), and
-    its 20 s held 178 N of the 270 N the whole 120 s give."""
+def test_lift_off_sea_model_uses_the_whole_record():
+    """The residual covers RESIDUAL_WINDOW only. Where nothing lifts off in it, it is the sea
+    force there, and the model is the whole record's sea force's (rescue, Hs 0.15 m, seed 1:
+    the window held 178 N of the 270 N std the whole 120 s give). Where it adds to the sea
+    force, its std is the whole record's sea force's scaled by what it adds over the window
+    (the impact sea's slams)."""
     run = seeded_run('rescue_catamaran', 2.0, 1)
     model, u, ud = run.model, run.design_u, run.design_ud
     dt = run.scenario.internal_dt
@@ -379,7 +380,10 @@ def test_lift_off_sea_model_takes_its_std_from_the_whole_record():
           f'{whole[heave]:.1f} N, model {lifted.force_std[heave]:.1f} N')
     assert window[:, heave].std() < 0.8 * whole[heave]
     np.testing.assert_allclose(lifted.force_std, whole, rtol=1e-6, atol=1e-9)
-    # Where the residual adds to the sea force (the impact sea's slams), by its ratio there.
+    sea_only = sf.sea_model_from_record(model, u, ud, dt)
+    np.testing.assert_array_equal(lifted.force_std, sea_only.force_std)
+    assert lifted[1:] == sea_only[1:]           # w0, zeta, bandwidth, colour: the same fit
+    # Where the residual adds to the sea force, by its ratio there.
     sc = load_scenario('rescue_impact_large_heave')
     model = sc.model()
     _, u, ud, _ = sea_record(sc, model)

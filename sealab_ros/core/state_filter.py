@@ -26,7 +26,7 @@ sea force is (white noise into the resonator makes each step's force change ~10x
 accelerometers then see, and the innovations meaningless; first-order colour still put the
 one-step noise at 61 R on a planing hull's accelerometer). The corner ``wc`` and ``zeta`` are
 fitted to the record by maximum likelihood at the filter step (:func:`sea_force_fit`: a
-regular sea gets zeta at the fit's floor, a JONSWAP sea ~0.04-0.07). ``e`` is Fossen's
+regular sea gets zeta at the fit's floor, a JONSWAP sea ~0.02-0.11). ``e`` is Fossen's
 slowly varying (second-order, mean drift) force, here also what contacts lifting off rectify
 into a mean force: Gauss-Markov (Fossen 2011, sec. 8.2.5 and the bias model of sec. 11.3),
 second order with the first-order process's std ``sigma_e = DRIFT_FRACTION sigma_d`` and
@@ -1411,6 +1411,12 @@ def linear_model_residual(model, u, ud, dt, window=RESIDUAL_WINDOW):
     Returns None where that response does not stay finite (a model the core's stepping
     cannot hold: the plant will report it; the filter then fits the sea force alone).
     """
+    return _residual_response(model, u, ud, dt, window)[0]
+
+
+def _residual_response(model, u, ud, dt, window=RESIDUAL_WINDOW):
+    """(:func:`linear_model_residual`, whether that response stayed linear: every contact
+    wet and no end stop met, so that the residual is the sea force)."""
     from sealab_ros.core.simulate import simulate
     keep = min(len(u), max(2, int(round(window / dt)) + 1))
     t = np.arange(keep) * dt
@@ -1419,9 +1425,11 @@ def linear_model_residual(model, u, ud, dt, window=RESIDUAL_WINDOW):
             result = simulate(model, t, np.asarray(u, float)[:keep],
                               np.asarray(ud, float)[:keep], output_every=1)
         except (InputError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
-            return None
+            return None, False
         residual = result.a @ model.M.T + result.v @ model.C.T + result.q @ model.K.T
-    return residual if np.all(np.isfinite(residual)) else None
+    if not np.all(np.isfinite(residual)):
+        return None, False
+    return residual, bool(np.all(result.contact_wet) and not np.any(result.end_stop_active))
 
 
 _BLOCKS = collections.OrderedDict()   # coupling pattern -> its blocks (a filter has few)
@@ -1486,7 +1494,12 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     shape over the residual's window, its std the whole record's sea force's scaled by the
     residual's over the window.
     """
-    force = linear_model_residual(model, u, ud, dt) if nonlinear else None
+    force, linear = _residual_response(model, u, ud, dt) if nonlinear else (None, True)
+    if force is not None and linear:
+        # Nothing lifted off in the window: the residual is the sea force there and tells no
+        # more than the whole record does (rescue, Hs 0.15 m, seeds 1-8: heave error 1.82 ->
+        # 1.67 mm with the shape fitted over 120 s instead of 20 s; docs/estimator.md item 22).
+        force = None
     if force is not None:
         # The residual covers RESIDUAL_WINDOW of the record only: 20 s of a wind sea put the
         # rescue pontoons' force std anywhere in 178-296 N where the whole 120 s give
