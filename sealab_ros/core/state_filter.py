@@ -1490,9 +1490,10 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     changes over one step, what the accelerometer innovations see. ``accel_noise_std``
     (m/s^2) is the accelerometer's.
     ``nonlinear``: fit to :func:`linear_model_residual` instead (for a sea in which contacts
-    lift off: the linear filter's ``d`` must carry what the linear model leaves out); its
-    shape over the residual's window, its std the whole record's sea force's scaled by the
-    residual's over the window.
+    lift off: the linear filter's ``d`` must carry what the linear model leaves out). Where
+    nothing lifts off within the residual's window it is the sea force there, and the whole
+    record's sea force is fitted instead; elsewhere the shape is the window's, the std the
+    whole record's sea force's scaled by what the residual adds over the window.
     """
     force, linear = _residual_response(model, u, ud, dt) if nonlinear else (None, True)
     if force is not None and linear:
