@@ -1345,6 +1345,11 @@ class StateFilter:
         return np.einsum('ij,jk,ik->i', G, self.kf.P[self.slice_v, self.slice_v], G)
 
 
+def sea_force(model, u, ud):
+    """The generalised sea force ``E_u u + E_v u'`` (N, n) of a record of the inputs."""
+    return np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
+
+
 def disturbance_from_record(model, u, ud, dt):
     """(sigma_d (n,), w0) of the generalised sea force ``E_u u + E_v u'`` over a sea record.
 
@@ -1352,7 +1357,11 @@ def disturbance_from_record(model, u, ud, dt):
     ``sqrt(var(d') / var(d))`` (Rice's zero-crossing frequency) over the dofs, weighted by their
     variance. This is the design sea state: the scenario's spectrum, not the plant's response.
     """
-    force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
+    return _force_statistics(sea_force(model, u, ud), dt)
+
+
+def _force_statistics(force, dt):
+    """:func:`disturbance_from_record` of a force record (N, n) sampled every dt."""
     sigma = force.std(axis=0)
     rate = np.diff(force, axis=0) / dt
     var, var_rate = force.var(axis=0), rate.var(axis=0)
@@ -1495,24 +1504,24 @@ def sea_model_from_record(model, u, ud, dt, step=None, accel_noise_std=None, non
     record's sea force is fitted instead; elsewhere the shape is the window's, the std the
     whole record's sea force's scaled by what the residual adds over the window.
     """
-    force, linear = _residual_response(model, u, ud, dt) if nonlinear else (None, True)
-    if force is not None and linear:
-        # Nothing lifted off in the window: the residual is the sea force there and tells no
-        # more than the whole record does (rescue, Hs 0.15 m, seeds 1-8: heave error 1.82 ->
-        # 1.67 mm with the shape fitted over 120 s instead of 20 s; docs/estimator.md item 22).
-        force = None
-    if force is not None:
+    sea = sea_force(model, u, ud)
+    residual, linear = _residual_response(model, u, ud, dt) if nonlinear else (None, True)
+    if residual is None or linear:
+        # Where nothing lifted off in the window the residual is the sea force there and
+        # tells no more than the whole record does (rescue, Hs 0.15 m, seeds 1-8: heave error
+        # 1.82 -> 1.67 mm with the shape fitted over 120 s instead of 20 s; docs/estimator.md
+        # item 22); a residual the core cannot hold falls back to the sea force too.
+        force = sea
+        sigma, _ = _force_statistics(sea, dt)
+    else:
         # The residual covers RESIDUAL_WINDOW of the record only: 20 s of a wind sea put the
         # rescue pontoons' force std anywhere in 178-296 N where the whole 120 s give
         # 267-271 N (Hs 0.15 m, eight seeds). So the std is the whole record's sea force's,
         # times what the residual adds to it over the window (lift-off, slams).
-        sea = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
-        window, lifted = sea[:len(force)].std(axis=0), force.std(axis=0)
-        sigma = np.where(window > 0.0, sea.std(axis=0) * lifted / np.where(
-            window > 0.0, window, 1.0), lifted)
-    else:
-        force = np.asarray(u, float) @ model.E_u.T + np.asarray(ud, float) @ model.E_v.T
-        sigma, _ = disturbance_from_record(model, u, ud, dt)
+        force = residual
+        window, lifted = sea[:len(residual)].std(axis=0), residual.std(axis=0)
+        ratio = np.divide(lifted, window, out=np.ones_like(lifted), where=window > 0.0)
+        sigma = np.where(window > 0.0, sea.std(axis=0) * ratio, lifted)
     w0, zeta, bandwidth = resonance_fit(force, dt, with_bandwidth=True)
     colour = DEFAULT_COLOUR_RATIO
     if step is not None:
