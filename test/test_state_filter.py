@@ -280,19 +280,18 @@ def test_ensemble_nis_within_95_percent_bands(vessel, request):
 # Measured (seeded, deterministic) where the interval misses 1: strict xfails, they document
 # the gap and fail loudly if the filter starts to meet it.
 RUN_AVERAGE_NIS_STATUS = {
-    'rescue_catamaran': 'per-run NIS / dim 0.899-0.964, mean 0.924 in [0.904, 0.943]: the IMU '
+    'rescue_catamaran': 'per-run NIS / dim 0.856-0.920, mean 0.881 in [0.862, 0.900]: the IMU '
                         'noise, coloured by its anti-alias filter (lag-1 correlation 0.57 at '
                         'the filter rate), taken as white: the estimate keeps part of each '
                         "sample's noise and the next prediction cancels part of the next "
-                        '(platform z y^2/S 0.75; its prediction error correlates -0.28 with '
-                        "the reading's noise). antialias_noise='state' carries it "
-                        '(docs/estimator.md); over 16 runs 0.954 in [0.914, 0.993] '
-                        "(item 20, before item 22's whole-record sea model)",
-    'wamv16': 'per-run NIS / dim 0.927-1.018, mean 0.963 in [0.939, 0.988]: the coloured IMU '
+                        '(platform z y^2/S 0.73, pontoons z 0.83). The filter that carries '
+                        "it (antialias_states, antialias_noise='state', floor 0, 1 % drift) "
+                        'holds it: 1.001 in [0.975, 1.027], but 89.5 % of steps in the NEES '
+                        'band (docs/estimator.md item 23)',
+    'wamv16': 'per-run NIS / dim 0.924-1.011, mean 0.959 in [0.935, 0.983]: the coloured IMU '
               'noise, as on the rescue catamaran (the z accelerometers read below their '
-              'predicted variance); over 16 runs (seeds 1-16) 0.981 in [0.950, 1.012], so '
-              "at the edge of what 8 runs resolve (docs/estimator.md item 20, before item "
-              "22's whole-record sea model)",
+              'predicted variance); the filter that carries it holds it, 0.991 in '
+              '[0.964, 1.018], and every ensemble figure (docs/estimator.md item 23)',
     'sealab_three_wing': 'UKF, per-run NIS / dim 0.673-0.709, mean 0.699 in [0.689, 0.709]: '
                          'pessimistic, the hull z reading at y^2/S 0.23 (its predicted '
                          'spread 4 times the innovations: the never-wet keels and the skid '
@@ -423,9 +422,11 @@ def test_sea_model_is_fitted_to_the_scenario_spectrum():
 
 
 def test_sea_force_fit_recovers_a_known_resonator():
-    """Maximum likelihood on a record drawn from the model itself (zeta 0.1, corner 5 w0,
-    read with a small noise) gives its zeta and corner back; the spectral half-power band of
-    the same record is what the joint fit improves on."""
+    """Maximum likelihood on a record drawn from the model itself (zeta 0.1, corner 5 w0),
+    noise-free as the design sea's force is, with the accelerometer's noise declared, gives
+    its zeta and corner back; the spectral half-power band of the same record is what the
+    joint fit improves on. Without the declared noise in the innovations (the fit before
+    docs/estimator.md item 23) it read zeta 0.13 and the corner 4.09 w0."""
     from filterpy.common import van_loan_discretization
     w0, zeta, ratio, sigma, step = 2.0, 0.1, 5.0, 300.0, 0.005
     wc = ratio * w0
@@ -443,14 +444,14 @@ def test_sea_force_fit_recovers_a_known_resonator():
     for k in range(n):
         x = F @ x + noise[k]
         force[k] = x[1]
-    force_noise = 0.01 * sigma
-    force = (force + force_noise * rng.standard_normal(n))[:, None]
+    force_noise = 0.03 * sigma
+    force = force[:, None]
     w0_fit, zeta_spectral = sf.resonance_fit(force, step)
     zeta_fit, ratio_fit = sf.sea_force_fit(force, step, step, w0, zeta_spectral, [force_noise])
     print(f'\nknown zeta 0.1, corner 5 w0: spectral zeta {zeta_spectral:.3f} (peak {w0_fit:.2f} '
           f'rad/s), fitted zeta {zeta_fit:.3f}, corner {ratio_fit:.2f} w0')
-    assert zeta_fit == pytest.approx(zeta, rel=0.2)
-    assert ratio_fit == pytest.approx(ratio, rel=0.2)
+    assert zeta_fit == pytest.approx(zeta, rel=0.1)
+    assert ratio_fit == pytest.approx(ratio, rel=0.1)
     assert abs(zeta_fit - zeta) < abs(zeta_spectral - zeta)
     # Without the joint fit only the corner moves.
     kept, _ = sf.sea_force_fit(force, step, step, w0, 0.3, [force_noise], fit_damping=False)

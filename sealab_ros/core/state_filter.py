@@ -1548,7 +1548,13 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     Each dof's force, sampled at the filter step and read with the noise ``force_noise_std``
     (an accelerometer's noise times the dof's inertia), is run through the steady-state
     Kalman predictor of the model ``[xi, d, eta, eta']`` (stationary std of that dof's
-    force); the summed Gaussian log-likelihood of the innovations is maximised over
+    force). The record is the noise-free force (the design sea's ``E_u u + E_v u'``), so the
+    reading's noise is added in expectation: it reaches the innovations through the
+    predictor's innovation filter ``h`` (``h_0 = 1``) as ``R sum h_k^2``, and the expected
+    log-likelihood ``-1/2 sum (log S + (e_k^2 + R sum h^2) / S)`` is what is maximised
+    (without it the innovations lacked the noise that S holds, read e^2/S ~0.5 at the
+    optimum, and the fit chose a force smoother over a step than the sea: rescue corner 8.9
+    against 10.8 w0, docs/estimator.md item 23). The summed log-likelihood is maximised over
     ``log(wc / w0)`` in [0, log COLOUR_RATIO_MAX], with ``wc`` at most ``1 / step``, and, with
     ``fit_damping``, jointly over ``log zeta`` in [ZETA_FIT_MIN, ZETA_MAX] from the spectral
     ``zeta``. The corner sets how rough the force is over a step (a regular sea gets a low
@@ -1567,6 +1573,10 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     noise = np.maximum(np.asarray(force_noise_std, float)[use], 1e-9)
     T = k * dt
     H = np.array([[0.0, 1.0, 0.0, 0.0]])
+    n = len(record)
+    # The innovation filter's impulse response over the record's length, as its innovations.
+    impulse = np.zeros(n)
+    impulse[0] = 1.0
 
     def cost(log_ratio, z):
         wc = math.exp(log_ratio) * w0
@@ -1591,7 +1601,8 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
             # Innovations e = y - H x, x+ = (F - K H) x + K y: a 4th-order linear filter.
             b, a = signal.ss2tf(F - K @ H, K, -H, np.eye(1))
             e = signal.lfilter(b[0], a, record[:, j])
-            total += len(e) * math.log(S) + float(e @ e) / S
+            h = signal.lfilter(b[0], a, impulse)
+            total += n * math.log(S) + (float(e @ e) + n * R[0, 0] * float(h @ h)) / S
         return total
     # The corner must be resolved by the step (wc T <= 1), or the colouring is white noise.
     high = math.log(max(1.0, min(COLOUR_RATIO_MAX, 1.0 / (w0 * T))))
