@@ -26,7 +26,7 @@ sea force is (white noise into the resonator makes each step's force change ~10x
 accelerometers then see, and the innovations meaningless; first-order colour still put the
 one-step noise at 61 R on a planing hull's accelerometer). The corner ``wc`` and ``zeta`` are
 fitted to the record by maximum likelihood at the filter step (:func:`sea_force_fit`: a
-regular sea gets zeta at the fit's floor, a JONSWAP sea ~0.02-0.11). ``e`` is Fossen's
+regular sea gets zeta at the fit's floor, a JONSWAP sea ~0.01-0.09). ``e`` is Fossen's
 slowly varying (second-order, mean drift) force, here also what contacts lifting off rectify
 into a mean force: Gauss-Markov (Fossen 2011, sec. 8.2.5 and the bias model of sec. 11.3),
 second order with the first-order process's std ``sigma_e = DRIFT_FRACTION sigma_d`` and
@@ -1574,7 +1574,9 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     T = k * dt
     H = np.array([[0.0, 1.0, 0.0, 0.0]])
     n = len(record)
-    # The innovation filter's impulse response over the record's length, as its innovations.
+    # The innovation filter's impulse response over the record's length, as its innovations
+    # (its discrete Lyapunov sum is ill-conditioned here: the resonator's xi leaves a
+    # closed-loop pole near 1 that the reading barely sees).
     impulse = np.zeros(n)
     impulse[0] = 1.0
 
