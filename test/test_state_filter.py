@@ -458,6 +458,29 @@ def test_sea_force_fit_recovers_a_known_resonator():
     assert kept == 0.3
 
 
+def test_sea_force_fit_concentrated_takes_a_line_for_a_line():
+    """A regular sea's force is one line. The default criterion keeps zeta up there: the
+    record's sample mean over a part period leaves a constant the resonator cannot hold, and
+    a narrow resonator's predictor started at zero takes the record to lock on. With the
+    mean and the initial state concentrated out the fit reads the line: zeta near its floor
+    and the smoothest drive (docs/estimator.md item 24; the Fridsma sea after its ramp:
+    0.0239 / 9.84 -> 0.00001 / 1.00)."""
+    step, w0_true, amplitude = 0.01, 8.02, 290.0
+    t = np.arange(0.0, 117.0, step)
+    force = (amplitude * np.cos(w0_true * t + 0.8))[:, None]     # 149.3 periods
+    w0, zeta_spectral = sf.resonance_fit(force, step)
+    noise = [0.234]                     # the Fridsma hull heave's accelerometer noise, N
+    default = sf.sea_force_fit(force, step, step, w0, zeta_spectral, noise, zeta_min=1e-5)
+    line = sf.sea_force_fit(force, step, step, w0, zeta_spectral, noise, concentrate=True,
+                            zeta_min=1e-5)
+    print(f'\nline at {w0_true} rad/s (peak {w0:.4f}): default zeta {default[0]:.5f} corner '
+          f'{default[1]:.2f}; concentrated {line[0]:.5f} / {line[1]:.2f}')
+    # Near the floor: the Welch peak is 0.5 % off the line here (the Fridsma sea's 0.36 %),
+    # which wants a little bandwidth (2.7e-5 against the floor 1e-5).
+    assert line[0] < 1e-4 and line[1] < 1.05
+    assert default[0] > 100 * line[0]
+
+
 def test_design_sea_is_the_sea_state_not_the_plants_realisation():
     """The estimator's design sea: a random sea's spectrum from an independent seed (neither
     the run's seed nor another run's), at least DESIGN_RECORD_MIN long; a regular sea is its

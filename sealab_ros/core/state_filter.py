@@ -1541,7 +1541,8 @@ def accel_noise_std(imu, dt):
     return float(math.sqrt(cov[2, 2]))
 
 
-def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
+def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
+                  concentrate=False, zeta_min=None):
     """``(zeta, wc / w0)`` of the wave-force model by maximum likelihood on the record (the
     prediction-error method; Ljung, *System Identification*, 1999, ch. 7).
 
@@ -1563,6 +1564,15 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     sea's line (ZETA_MIN) nor a wind sea's predictability at the filter step (the rescue
     JONSWAP at Hs 0.15 m: spectral 0.17, fitted 0.04; the regular Fridsma sea: 0.03 and
     the floor), and the innovations are what the filter lives on.
+
+    ``concentrate`` (not the estimator's default): the record's mean and the predictor's
+    initial state are estimated inside each evaluation by least squares (concentrated out of
+    the likelihood) instead of being the sample mean and zero. On a line (a regular sea)
+    both matter: the sample mean over a part period leaves a constant the resonator cannot
+    hold (-0.52 N of a 290 N hull-heave force on the Fridsma sea), and a narrow resonator's
+    steady-state predictor started at zero locks on only over the whole record, so the
+    default criterion keeps zeta up (docs/estimator.md item 24). ``zeta_min``: the lower
+    bound of zeta (default ZETA_FIT_MIN).
     """
     from scipy import optimize, signal
     k = max(1, int(round(step / dt)))
@@ -1579,6 +1589,16 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     # closed-loop pole near 1 that the reading barely sees).
     impulse = np.zeros(n)
     impulse[0] = 1.0
+    ones = np.ones(n)
+
+    def concentrated(e, closed, b, a):
+        """e less its least-squares part in the mean and the initial state: the
+        innovations of a constant and the free response -H (F - K H)^k x0."""
+        lam, V = np.linalg.eig(closed)
+        free = -np.real((lam[None, :] ** np.arange(n)[:, None] * (H @ V)[0]) @ np.linalg.inv(V))
+        X = np.column_stack([signal.lfilter(b, a, ones), free])
+        theta, *_ = np.linalg.lstsq(X, e, rcond=None)
+        return e - X @ theta
 
     def cost(log_ratio, z):
         wc = math.exp(log_ratio) * w0
@@ -1603,6 +1623,8 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
             # Innovations e = y - H x, x+ = (F - K H) x + K y: a 4th-order linear filter.
             b, a = signal.ss2tf(F - K @ H, K, -H, np.eye(1))
             e = signal.lfilter(b[0], a, record[:, j])
+            if concentrate:
+                e = concentrated(e, F - K @ H, b[0], a)
             h = signal.lfilter(b[0], a, impulse)
             total += n * math.log(S) + (float(e @ e) + n * R[0, 0] * float(h @ h)) / S
         return total
@@ -1615,7 +1637,8 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True):
     if not fit_damping:
         return zeta, float(math.exp(corner.x))
     # Both at once from there (the two trade: a broader resonator with a smoother drive).
-    bounds = [(0.0, high), (math.log(ZETA_FIT_MIN), math.log(ZETA_MAX))]
+    bounds = [(0.0, high), (math.log(ZETA_FIT_MIN if zeta_min is None else zeta_min),
+                            math.log(ZETA_MAX))]
     start = [corner.x, float(np.clip(math.log(zeta), *bounds[1]))]
     joint = optimize.minimize(lambda p: cost(p[0], math.exp(p[1])), start,
                               method='Nelder-Mead', bounds=bounds,
