@@ -421,14 +421,14 @@ def test_sea_model_is_fitted_to_the_scenario_spectrum():
         sf.StateFilter(model, 0.005, np.full(model.n, 100.0), 3.0, initial='somewhere')
 
 
-def test_sea_force_fit_recovers_a_known_resonator():
-    """Maximum likelihood on a record drawn from the model itself (zeta 0.1, corner 5 w0),
-    noise-free as the design sea's force is, with the accelerometer's noise declared, gives
-    its zeta and corner back; the spectral half-power band of the same record is what the
-    joint fit improves on. Without the declared noise in the innovations (the fit before
-    docs/estimator.md item 23) it read zeta 0.13 and the corner 4.09 w0."""
+#: (w0, zeta, corner ratio, std, step) of the force chain the fit tests draw a record from.
+KNOWN_RESONATOR = (2.0, 0.1, 5.0, 300.0, 0.005)
+
+
+def known_resonator_record(duration):
+    """(n, 1) noise-free force drawn from the filter's own force chain (KNOWN_RESONATOR)."""
     from filterpy.common import van_loan_discretization
-    w0, zeta, ratio, sigma, step = 2.0, 0.1, 5.0, 300.0, 0.005
+    w0, zeta, ratio, sigma, step = KNOWN_RESONATOR
     wc = ratio * w0
     A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
                   [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
@@ -437,15 +437,25 @@ def test_sea_force_fit_recovers_a_known_resonator():
     F, Q = van_loan_discretization(A, G, step)
     Q *= (sigma / math.sqrt(sf.wave_force_covariance(w0, zeta, wc)[1, 1])) ** 2
     rng = np.random.default_rng(7)
-    n = int(600.0 / step)
+    n = int(duration / step)
     noise = rng.multivariate_normal(np.zeros(4), 0.5 * (Q + Q.T), size=n)
     x = np.zeros(4)
     force = np.empty(n)
     for k in range(n):
         x = F @ x + noise[k]
         force[k] = x[1]
+    return force[:, None]
+
+
+def test_sea_force_fit_recovers_a_known_resonator():
+    """Maximum likelihood on a record drawn from the model itself (zeta 0.1, corner 5 w0),
+    noise-free as the design sea's force is, with the accelerometer's noise declared, gives
+    its zeta and corner back; the spectral half-power band of the same record is what the
+    joint fit improves on. Without the declared noise in the innovations (the fit before
+    docs/estimator.md item 23) it read zeta 0.13 and the corner 4.09 w0."""
+    w0, zeta, ratio, sigma, step = KNOWN_RESONATOR
+    force = known_resonator_record(600.0)
     force_noise = 0.03 * sigma
-    force = force[:, None]
     w0_fit, zeta_spectral = sf.resonance_fit(force, step)
     zeta_fit, ratio_fit = sf.sea_force_fit(force, step, step, w0, zeta_spectral, [force_noise])
     print(f'\nknown zeta 0.1, corner 5 w0: spectral zeta {zeta_spectral:.3f} (peak {w0_fit:.2f} '
@@ -479,6 +489,28 @@ def test_sea_force_fit_concentrated_takes_a_line_for_a_line():
     # which wants a little bandwidth (2.7e-5 against the floor 1e-5).
     assert line[0] < 1e-4 and line[1] < 1.05
     assert default[0] > 100 * line[0]
+
+
+def test_sea_force_fit_over_a_horizon_recovers_a_known_resonator_and_a_line():
+    """zeta by the quarter-period prediction error (``zeta_horizon``, the corner one step
+    ahead) is consistent too: on a record of the chain itself it gives zeta and the corner
+    back; on a line it takes the floor (docs/estimator.md item 24)."""
+    w0, zeta, ratio, sigma, step = KNOWN_RESONATOR
+    force = known_resonator_record(300.0)
+    quarter = 0.25 * 2.0 * math.pi / w0
+    zeta_fit, ratio_fit = sf.sea_force_fit(force, step, step, w0, 0.3, [0.03 * sigma],
+                                           concentrate=True, zeta_horizon=quarter)
+    print(f'\nknown zeta 0.1, corner 5 w0: over a quarter period zeta {zeta_fit:.3f}, corner '
+          f'{ratio_fit:.2f} w0')
+    assert zeta_fit == pytest.approx(zeta, rel=0.15)
+    assert ratio_fit == pytest.approx(ratio, rel=0.15)
+    t = np.arange(0.0, 117.0, 0.01)
+    line = (290.0 * np.cos(8.02 * t + 0.8))[:, None]
+    w0_line, _ = sf.resonance_fit(line, 0.01)
+    zeta_line, _ = sf.sea_force_fit(line, 0.01, 0.01, w0_line, 0.03, [0.234], concentrate=True,
+                                    zeta_min=1e-5, zeta_horizon=0.25 * 2.0 * math.pi / w0_line)
+    print(f'line: zeta {zeta_line:.5f}')
+    assert zeta_line < 1e-4
 
 
 def test_design_sea_is_the_sea_state_not_the_plants_realisation():

@@ -1542,7 +1542,7 @@ def accel_noise_std(imu, dt):
 
 
 def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
-                  concentrate=False, zeta_min=None):
+                  concentrate=False, zeta_min=None, zeta_horizon=None):
     """``(zeta, wc / w0)`` of the wave-force model by maximum likelihood on the record (the
     prediction-error method; Ljung, *System Identification*, 1999, ch. 7).
 
@@ -1573,6 +1573,15 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
     steady-state predictor started at zero locks on only over the whole record, so the
     default criterion keeps zeta up (docs/estimator.md item 24). ``zeta_min``: the lower
     bound of zeta (default ZETA_FIT_MIN).
+
+    ``zeta_horizon`` (s, an option; with ``fit_damping``): ``zeta`` by the prediction error
+    that far ahead instead (the k-step-ahead predictor of the same steady-state filter,
+    ``k = zeta_horizon / step``; Ljung 1999, sec. 7.2; its mean and initial state
+    concentrated out), the corner by the one-step criterion at each ``zeta``. One step ahead,
+    the likelihood lives on the force's roughness and leaves the peak's width loose (a
+    rescue JONSWAP: 0.011 with corner 15 w0, the sea's half-power zeta 0.17); the heave
+    integrates the force over a good part of a period, so a quarter period ahead weighs the
+    width (0.035-0.037 there; item 24).
     """
     from scipy import optimize, signal
     k = max(1, int(round(step / dt)))
@@ -1632,13 +1641,30 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
     high = math.log(max(1.0, min(COLOUR_RATIO_MAX, 1.0 / (w0 * T))))
     if high <= 0.0:
         return zeta, 1.0
-    corner = optimize.minimize_scalar(lambda r: cost(r, zeta), bounds=(0.0, high),
-                                      method='bounded', options={'xatol': 0.02})
+
+    def corner_at(z):
+        return optimize.minimize_scalar(lambda r: cost(r, z), bounds=(0.0, high),
+                                        method='bounded', options={'xatol': 0.02})
+    corner = corner_at(zeta)
     if not fit_damping:
         return zeta, float(math.exp(corner.x))
+    log_zeta_bounds = (math.log(ZETA_FIT_MIN if zeta_min is None else zeta_min),
+                       math.log(ZETA_MAX))
+    if zeta_horizon is not None:
+        steps_ahead = max(2, int(round(zeta_horizon / T)))
+        corners = {}
+
+        def horizon_cost(log_zeta):
+            z = math.exp(log_zeta)
+            corners[z] = math.exp(corner_at(z).x)
+            return sum(_k_step_cost(record[:, j], T, w0, z, corners[z] * w0, sigma[j],
+                                    noise[j], steps_ahead) for j in range(record.shape[1]))
+        best = optimize.minimize_scalar(horizon_cost, bounds=log_zeta_bounds,
+                                        method='bounded', options={'xatol': 0.05})
+        z = math.exp(best.x)
+        return float(z), float(corners.get(z, math.exp(corner_at(z).x)))
     # Both at once from there (the two trade: a broader resonator with a smoother drive).
-    bounds = [(0.0, high), (math.log(ZETA_FIT_MIN if zeta_min is None else zeta_min),
-                            math.log(ZETA_MAX))]
+    bounds = [(0.0, high), log_zeta_bounds]
     start = [corner.x, float(np.clip(math.log(zeta), *bounds[1]))]
     joint = optimize.minimize(lambda p: cost(p[0], math.exp(p[1])), start,
                               method='Nelder-Mead', bounds=bounds,
@@ -1647,6 +1673,49 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
                                                            [start[0], start[1] - 0.3]]})
     best = joint.x if joint.fun < corner.fun else start
     return float(math.exp(best[1])), float(math.exp(best[0]))
+
+
+def _k_step_cost(y, T, w0, zeta, wc, sigma, noise, k):
+    """Gaussian cost ``m log S_k + (e.e + m R (1 + g.g)) / S_k`` of the k-step-ahead
+    prediction errors ``e`` of the force chain's steady-state predictor on the noise-free
+    record ``y`` (its mean and initial state concentrated out; the reading's noise R added
+    in expectation through the predictor's impulse response g, as in sea_force_fit)."""
+    from scipy import signal
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
+    G = np.zeros((4, 4))
+    G[3, 3] = math.sqrt(4.0 * wc ** 3)
+    F, Q = van_loan_discretization(A, G, T)
+    Q = 0.5 * (Q + Q.T) * (sigma / math.sqrt(wave_force_covariance(w0, zeta, wc)[1, 1])) ** 2
+    H = np.array([[0.0, 1.0, 0.0, 0.0]])
+    R = noise * noise
+    try:
+        P = scipy.linalg.solve_discrete_are(F.T, H.T, Q, np.array([[R]]))
+    except (ValueError, np.linalg.LinAlgError):
+        return math.inf
+    K = F @ P @ H.T / (P[1, 1] + R)
+    closed = F - K @ H
+    Hk = H @ np.linalg.matrix_power(F, k - 1)     # y[t + k] from the state one step on
+    S = (Hk @ P @ Hk.T)[0, 0] + R
+    power = np.eye(4)
+    for _ in range(k - 1):
+        S += (H @ power @ Q @ power.T @ H.T)[0, 0]
+        power = F @ power
+    n = len(y)
+    m = n - k + 1
+    b, a = signal.ss2tf(closed, K, Hk, np.zeros((1, 1)))
+    error = y[k - 1:] - signal.lfilter(b[0], a, y)[:m]
+    lam, V = np.linalg.eig(closed)
+    free = np.real((lam[None, :] ** np.arange(m)[:, None] * (Hk @ V)[0]) @ np.linalg.inv(V))
+    X = np.column_stack([1.0 - signal.lfilter(b[0], a, np.ones(n))[:m], free])
+    theta, *_ = np.linalg.lstsq(X, error, rcond=None)
+    error = error - X @ theta
+    impulse = np.zeros(n)
+    impulse[0] = 1.0
+    g = signal.lfilter(b[0], a, impulse)
+    if not S > 0.0:
+        return math.inf
+    return float(m * math.log(S) + (error @ error + m * R * (1.0 + g @ g)) / S)
 
 
 def potentiometer(stroke, noise_std, stroke_range, rng):
