@@ -397,11 +397,13 @@ def test_sealab_nodes_register_no_middleware_events_unless_asked(make_node):
 def test_a_stalled_loop_prints_its_stacks_once_and_says_when_it_goes_again():
     """StallWatcher (the plant's sim and real-time loop): a loop that beats, stands still for
     1.5 s and beats again gets one stack dump naming where it stood, then 'going again'; the
-    watcher ends with the process."""
+    watcher ends with the process, and the interpreter's teardown (here 1 s) is not reported
+    (on a loaded machine it once was: a third dump, 'Garbage-collecting')."""
     import textwrap
     script = textwrap.dedent('''
-        import time
+        import atexit, time
         from sealab_ros.nodes.common import StallWatcher, dump_stacks_on_signal
+        atexit.register(time.sleep, 1.0)     # a slow teardown after the loop: not a stall
         dump_stacks_on_signal()
         watcher = StallWatcher('looper', after=0.5)
         print(watcher.process.pid, flush=True)

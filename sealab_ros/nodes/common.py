@@ -19,6 +19,7 @@ A node file uses it like this::
 """
 
 from dataclasses import dataclass, field
+import atexit
 import faulthandler
 import math
 import os
@@ -667,7 +668,9 @@ class StallWatcher:
     watcher process sends STACK_DUMP_SIGNAL (faulthandler's C handler, which needs no GIL:
     :func:`dump_stacks_on_signal`) when no beat came for ``after`` s, once per stall, and
     says when the loop goes again. The watcher ends when this process does (its stdin is a
-    pipe whose only write end is here). Without fork it does nothing."""
+    pipe whose only write end is here), or as soon as the interpreter starts to exit: its
+    teardown is not the loop (on a loaded machine it took over 0.5 s and was reported as a
+    stall, 'Garbage-collecting'). Without fork it does nothing."""
 
     def __init__(self, program, after=STALL_REPORT_AFTER):
         self._last = -math.inf
@@ -675,6 +678,7 @@ class StallWatcher:
                                                 str(int(STACK_DUMP_SIGNAL)))
         if self._fd is not None:
             os.set_blocking(self._fd, False)
+            atexit.register(self.close)
 
     def beat(self):
         """The loop made progress (cheap: one write per STALL_BEAT_INTERVAL)."""
