@@ -198,8 +198,9 @@ class CovarianceBudget:
         shares = self.average_shares()
         if labels is None:
             names = list(self.filt.model.dof_labels)
-            labels = [names[i] if i < len(names) else f"{names[i - len(names)]}'"
-                      if i < 2 * len(names) else f'x[{i}]' for i in self.states]
+            # The displacements, then their rates ('), then any other state by index.
+            names += [f"{name}'" for name in names]
+            labels = [names[i] if i < len(names) else f'x[{i}]' for i in self.states]
         width = max(len(k) for k in shares)
         lines = [' ' * width + ''.join(f'{lab[:12]:>13}' for lab in labels)]
         for name, share in shares.items():

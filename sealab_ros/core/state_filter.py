@@ -300,13 +300,40 @@ def _second_order_markov(A, value, rate, a):
     A[rate, rate] = -2.0 * a * np.eye(n)
 
 
+def _wave_force_chain(w0, zeta, wc):
+    """(A, G) of the wave-force chain [xi, d, eta, eta'] on unit white noise (unit-variance
+    eta): the resonator on the second-order coloured noise of StateFilter."""
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
+    G = np.zeros((4, 4))
+    G[3, 3] = math.sqrt(4.0 * wc ** 3)
+    return A, G
+
+
 def wave_force_covariance(w0, zeta, wc):
     """Stationary covariance of the wave-force chain [xi, d, eta, eta'] for unit-variance eta
     (the resonator on the second-order coloured noise of StateFilter)."""
-    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
-                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
-    B = np.array([[0.0], [0.0], [0.0], [math.sqrt(4.0 * wc ** 3)]])
-    return scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    A, G = _wave_force_chain(w0, zeta, wc)
+    return scipy.linalg.solve_continuous_lyapunov(A, -G @ G.T)
+
+
+def _discrete_wave_force_chain(w0, zeta, wc, T):
+    """(F, Q, unit) of the chain over a step T: Q for unit-variance eta, ``unit`` the std of
+    d it gives (a force of std sigma takes Q (sigma / unit)^2)."""
+    F, Q = van_loan_discretization(*_wave_force_chain(w0, zeta, wc), T)
+    return F, 0.5 * (Q + Q.T), math.sqrt(wave_force_covariance(w0, zeta, wc)[1, 1])
+
+
+def _less_mean_and_start(error, constant, closed, H):
+    """``error`` less its least-squares part in the record's mean (``constant``: the error a
+    unit constant in the record makes) and in the predictor's initial state (the free
+    response ``H closed^k x0``): both concentrated out of a prediction-error criterion."""
+    lam, V = np.linalg.eig(closed)
+    free = np.real((lam[None, :] ** np.arange(len(error))[:, None] * (H @ V)[0])
+                   @ np.linalg.inv(V))
+    X = np.column_stack([constant, free])
+    theta, *_ = np.linalg.lstsq(X, error, rcond=None)
+    return error - X @ theta
 
 
 class ConsiderKalmanFilter(KalmanFilter):
@@ -1600,29 +1627,14 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
     impulse[0] = 1.0
     ones = np.ones(n)
 
-    def concentrated(e, closed, b, a):
-        """e less its least-squares part in the mean and the initial state: the
-        innovations of a constant and the free response -H (F - K H)^k x0."""
-        lam, V = np.linalg.eig(closed)
-        free = -np.real((lam[None, :] ** np.arange(n)[:, None] * (H @ V)[0]) @ np.linalg.inv(V))
-        X = np.column_stack([signal.lfilter(b, a, ones), free])
-        theta, *_ = np.linalg.lstsq(X, e, rcond=None)
-        return e - X @ theta
-
     def cost(log_ratio, z):
-        wc = math.exp(log_ratio) * w0
-        A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * z * w0, 1.0, 0.0],
-                      [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
-        G = np.zeros((4, 4))
-        G[3, 3] = math.sqrt(4.0 * wc ** 3)
-        F, Q_unit = van_loan_discretization(A, G, T)
-        unit = math.sqrt(wave_force_covariance(w0, z, wc)[1, 1])
+        F, Q_unit, unit = _discrete_wave_force_chain(w0, z, math.exp(log_ratio) * w0, T)
         total = 0.0
         for j in range(record.shape[1]):
             Q = Q_unit * (sigma[j] / unit) ** 2
             R = np.array([[noise[j] ** 2]])
             try:
-                P = scipy.linalg.solve_discrete_are(F.T, H.T, 0.5 * (Q + Q.T), R)
+                P = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
             except (ValueError, np.linalg.LinAlgError):
                 return math.inf
             S = float((H @ P @ H.T)[0, 0]) + R[0, 0]
@@ -1633,7 +1645,7 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
             b, a = signal.ss2tf(F - K @ H, K, -H, np.eye(1))
             e = signal.lfilter(b[0], a, record[:, j])
             if concentrate:
-                e = concentrated(e, F - K @ H, b[0], a)
+                e = _less_mean_and_start(e, signal.lfilter(b[0], a, ones), F - K @ H, H)
             h = signal.lfilter(b[0], a, impulse)
             total += n * math.log(S) + (float(e @ e) + n * R[0, 0] * float(h @ h)) / S
         return total
@@ -1657,8 +1669,10 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
         def horizon_cost(log_zeta):
             z = math.exp(log_zeta)
             corners[z] = math.exp(corner_at(z).x)
-            return sum(_k_step_cost(record[:, j], T, w0, z, corners[z] * w0, sigma[j],
-                                    noise[j], steps_ahead) for j in range(record.shape[1]))
+            F, Q_unit, unit = _discrete_wave_force_chain(w0, z, corners[z] * w0, T)
+            return sum(_k_step_cost(record[:, j], F, Q_unit * (sigma[j] / unit) ** 2,
+                                    noise[j] ** 2, steps_ahead)
+                       for j in range(record.shape[1]))
         best = optimize.minimize_scalar(horizon_cost, bounds=log_zeta_bounds,
                                         method='bounded', options={'xatol': 0.05})
         z = math.exp(best.x)
@@ -1675,46 +1689,37 @@ def sea_force_fit(force, dt, step, w0, zeta, force_noise_std, fit_damping=True,
     return float(math.exp(best[1])), float(math.exp(best[0]))
 
 
-def _k_step_cost(y, T, w0, zeta, wc, sigma, noise, k):
+def _k_step_cost(y, F, Q, R, k):
     """Gaussian cost ``m log S_k + (e.e + m R (1 + g.g)) / S_k`` of the k-step-ahead
-    prediction errors ``e`` of the force chain's steady-state predictor on the noise-free
-    record ``y`` (its mean and initial state concentrated out; the reading's noise R added
-    in expectation through the predictor's impulse response g, as in sea_force_fit)."""
+    prediction errors ``e`` of the force chain's steady-state predictor (F, Q, reading noise
+    variance R) on the noise-free record ``y`` (its mean and initial state concentrated out;
+    the reading's noise added in expectation through the predictor's impulse response g, as
+    in sea_force_fit)."""
     from scipy import signal
-    A = np.array([[0.0, 1.0, 0.0, 0.0], [-w0 * w0, -2.0 * zeta * w0, 1.0, 0.0],
-                  [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -wc * wc, -2.0 * wc]])
-    G = np.zeros((4, 4))
-    G[3, 3] = math.sqrt(4.0 * wc ** 3)
-    F, Q = van_loan_discretization(A, G, T)
-    Q = 0.5 * (Q + Q.T) * (sigma / math.sqrt(wave_force_covariance(w0, zeta, wc)[1, 1])) ** 2
     H = np.array([[0.0, 1.0, 0.0, 0.0]])
-    R = noise * noise
     try:
         P = scipy.linalg.solve_discrete_are(F.T, H.T, Q, np.array([[R]]))
     except (ValueError, np.linalg.LinAlgError):
         return math.inf
     K = F @ P @ H.T / (P[1, 1] + R)
     closed = F - K @ H
-    Hk = H @ np.linalg.matrix_power(F, k - 1)     # y[t + k] from the state one step on
+    Hk = H @ np.linalg.matrix_power(F, k - 1)     # y[t + k - 1] from the state at t
     S = (Hk @ P @ Hk.T)[0, 0] + R
     power = np.eye(4)
     for _ in range(k - 1):
         S += (H @ power @ Q @ power.T @ H.T)[0, 0]
         power = F @ power
+    if not S > 0.0:
+        return math.inf
     n = len(y)
     m = n - k + 1
     b, a = signal.ss2tf(closed, K, Hk, np.zeros((1, 1)))
     error = y[k - 1:] - signal.lfilter(b[0], a, y)[:m]
-    lam, V = np.linalg.eig(closed)
-    free = np.real((lam[None, :] ** np.arange(m)[:, None] * (Hk @ V)[0]) @ np.linalg.inv(V))
-    X = np.column_stack([1.0 - signal.lfilter(b[0], a, np.ones(n))[:m], free])
-    theta, *_ = np.linalg.lstsq(X, error, rcond=None)
-    error = error - X @ theta
+    constant = 1.0 - signal.lfilter(b[0], a, np.ones(n))[:m]
+    error = _less_mean_and_start(error, constant, closed, Hk)
     impulse = np.zeros(n)
     impulse[0] = 1.0
     g = signal.lfilter(b[0], a, impulse)
-    if not S > 0.0:
-        return math.inf
     return float(m * math.log(S) + (error @ error + m * R * (1.0 + g @ g)) / S)
 
 
